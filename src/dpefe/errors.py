@@ -1,0 +1,30 @@
+"""Errors raised for bad input.
+
+Every user mistake (a bad array, an unknown maze, a bad configuration field) raises a subclass of
+:class:`InputError`, itself a :class:`ValueError`, whose message names the field and what was expected.
+"""
+
+from __future__ import annotations
+
+__all__ = ["InputError", "ModelError", "ConfigError", "IntractableError"]
+
+
+class InputError(ValueError):
+    """Bad input: ``field`` names what was wrong, ``problem`` says what was expected."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        self.field = field
+        self.problem = problem
+        super().__init__(f"{field}: {problem}")
+
+
+class ModelError(InputError):
+    """An array of a generative model (A, B, C, D, E, a, b) has the wrong shape or is not a distribution."""
+
+
+class ConfigError(InputError):
+    """A configuration value (agent, environment, experiment, command line) is out of range or unknown."""
+
+
+class IntractableError(InputError):
+    """A planning problem is too large to compute in the memory available (and ``force`` was not given)."""

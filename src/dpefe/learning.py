@@ -1,0 +1,113 @@
+"""Learning: Dirichlet updates of ``A`` and ``B`` (eq:learning, eq:liklihood) and of preferences ``C``.
+
+Counts:
+
+- ``b[:, :, u] += lr * Q(u_{t-1}) * outer(qs_t, qs_{t-1})``  (eq:learning)
+- ``a += lr * outer(onehot(o_t), qs_t)``                     (eq:liklihood)
+
+``Q(u_{t-1})`` is the action taken (a one-hot vector) or, optionally, the distribution it was sampled from.
+The means ``A``, ``B`` are recovered with :func:`dpefe.maths.dirichlet_mean`.
+
+Preferences, after Z-learning (eq:z_learning_rule, eq:learning_C, eq:learning_rule_c)::
+
+    c(o_t) <- (1 - eta_t) c(o_t) + eta_t exp(r_t) c(o_{t+1}),    eta_t = e / (e + t),    C = softmax(c)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .maths import onehot
+
+__all__ = [
+    "transition_count_update",
+    "likelihood_count_update",
+    "add_transition_counts",
+    "add_likelihood_counts",
+    "z_learning_rate",
+    "update_desirability",
+]
+
+
+def transition_count_update(
+    qs_prev: np.ndarray, qs: np.ndarray, action: np.ndarray, *, num_actions: int | None = None
+) -> np.ndarray:
+    """The increment of ``b`` for one transition: ``Q(u) * outer(qs, qs_prev)`` as ``[..., S, S, U]``.
+
+    Args:
+        qs_prev: ``[..., S]`` belief before the action (``Q(s_{t-1})``).
+        qs: ``[..., S]`` belief after it (``Q(s_t)``).
+        action: ``[...]`` ints (the action taken) or ``[..., U]`` action probabilities ``Q(u_{t-1})``.
+        num_actions: ``U``, needed when ``action`` holds ints.
+    """
+    action = np.asarray(action)
+    if np.issubdtype(action.dtype, np.integer):
+        if num_actions is None:
+            raise ValueError("num_actions: needed when action holds action indices")
+        action = onehot(action, num_actions)
+    return qs[..., :, None, None] * qs_prev[..., None, :, None] * action[..., None, None, :]
+
+
+def likelihood_count_update(obs: np.ndarray, qs: np.ndarray, *, num_obs: int) -> np.ndarray:
+    """The increment of ``a`` for one observation: ``outer(onehot(o), qs)`` as ``[..., O, S]``."""
+    return onehot(obs, num_obs)[..., :, None] * qs[..., None, :]
+
+
+def _support(p: np.ndarray, tol: float) -> np.ndarray:
+    return np.flatnonzero(p > tol) if tol > 0 else np.arange(p.size)
+
+
+def add_transition_counts(
+    b: np.ndarray,
+    rows: np.ndarray,
+    qs_prev: np.ndarray,
+    qs: np.ndarray,
+    actions: np.ndarray,
+    *,
+    lr: float = 1.0,
+    tol: float = 0.0,
+) -> None:
+    """In place, for a batch of runs: ``b[n, :, :, u_n] += lr * outer(qs[i], qs_prev[i])`` for ``n = rows[i]``.
+
+    Args:
+        b: ``[N, S, S, U]`` counts, modified in place.
+        rows: ``[k]`` run indices.
+        qs_prev, qs: ``[k, S]`` beliefs before and after the transition.
+        actions: ``[k]`` actions taken.
+        lr: learning rate scaling the counts.
+        tol: belief entries ``<= tol`` are left out of the outer product (0 keeps every entry; a tiny value such
+            as 1e-12 keeps the update ``O(support^2)`` instead of ``O(S^2)``, changing counts by at most ``tol``).
+    """
+    for i, n in enumerate(rows):
+        after, before = _support(qs[i], tol), _support(qs_prev[i], tol)
+        b[n, after[:, None], before[None, :], actions[i]] += lr * np.outer(qs[i, after], qs_prev[i, before])
+
+
+def add_likelihood_counts(a: np.ndarray, rows: np.ndarray, obs: np.ndarray, qs: np.ndarray, *, lr: float = 1.0) -> None:
+    """In place, for a batch of runs: ``a[n, o_n, :] += lr * qs[i]`` for ``n = rows[i]`` (eq:liklihood)."""
+    a[rows, obs, :] += lr * qs
+
+
+def z_learning_rate(e: float, t: np.ndarray | int) -> np.ndarray:
+    """``eta_t = e / (e + t)`` (eq:learning_rule_c)."""
+    return e / (e + np.asarray(t, dtype=float))
+
+
+def update_desirability(
+    c: np.ndarray, obs: np.ndarray, next_obs: np.ndarray, reward: np.ndarray, eta: np.ndarray
+) -> np.ndarray:
+    """One Z-learning step on the desirability ``c`` (eq:learning_C); returns the new ``c``.
+
+    ``c[o_t] <- (1 - eta_t) c[o_t] + eta_t exp(r_t) c[o_{t+1}]``, for each row of a batch.
+
+    Args:
+        c: ``[O]`` or ``[N, O]`` desirabilities (positive).
+        obs: ``o_t``, an int or ``[N]``; next_obs: ``o_{t+1}``; reward: ``r_t``; eta: ``eta_t`` (same shapes).
+    """
+    c = np.array(c, dtype=float)
+    if c.ndim == 1:
+        c[obs] = (1 - eta) * c[obs] + eta * np.exp(reward) * c[next_obs]
+        return c
+    rows = np.arange(c.shape[0])
+    c[rows, obs] = (1 - eta) * c[rows, obs] + eta * np.exp(reward) * c[rows, next_obs]
+    return c
