@@ -1,0 +1,167 @@
+"""Wall time of one planning decision against the horizon: CAIF, SI (pruned and not) and DPEFE.
+
+The model is the true model of the paper's deterministic 11x11 maze (fig:c_complexity, Table
+tab:egcompcomplex), built here from the maze file alone (package data ``dpefe.envs`` /
+``mazes/maze-11x11.txt``, ``1`` wall, ``0`` free; states are the free cells in row-major order; actions North,
+South, East, West; a move into a wall stays put; ``A = I``; ``C`` one-hot at the goal, free cell 37). Each
+planner makes one decision from a fixed start belief (a point belief on ``--start``), repeated a few times;
+the table reports the median seconds per decision and the ratio to DPEFE at the same horizon. A planner that
+took more than ``--max-seconds`` at one horizon is skipped at the larger ones; one that refuses
+(``IntractableError``: the enumeration or tree would not fit in memory) is marked refused from then on. Times
+are measurements on this machine only; nothing is asserted.
+
+    python benchmarks/planning_vs_horizon.py [--max-seconds 60] [--horizons 1-8] [--repeats 5] [--start 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from functools import partial
+from importlib import resources
+
+import numpy as np
+
+from dpefe.errors import IntractableError
+from dpefe.planning.classical import caif_efe
+from dpefe.planning.dp import dp_efe, efe_at_belief
+from dpefe.planning.sophisticated import si_efe
+
+GOAL = 37
+MOVES = {"N": (-1, 0), "S": (1, 0), "E": (0, 1), "W": (0, -1)}
+
+
+def maze_model(name: str = "maze-11x11.txt", goal: int = GOAL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C)`` of the deterministic maze: ``A = I [S, S]``, ``B [S, S, 4]``, ``C`` one-hot at goal."""
+    text = resources.files("dpefe.envs").joinpath("mazes", name).read_text(encoding="utf-8")
+    grid = np.array([[int(c) for c in line.split()] for line in text.splitlines() if line.strip()])
+    free = [(int(r), int(c)) for r, c in zip(*np.nonzero(grid == 0), strict=True)]  # row-major order
+    index = {cell: i for i, cell in enumerate(free)}
+    S, U = len(free), len(MOVES)
+    B = np.zeros((S, S, U))
+    for s, (r, c) in enumerate(free):
+        for u, (dr, dc) in enumerate(MOVES.values()):
+            B[index.get((r + dr, c + dc), s), s, u] = 1.0
+    C = np.zeros(S)
+    C[goal] = 1.0
+    return np.eye(S), B, C
+
+
+def parse_horizons(text: str) -> list[int]:
+    """``"1-8"`` or ``"1,2,4"`` (or a mix, ``"1-4,6"``) as a sorted list of horizons >= 1."""
+    out: set[int] = set()
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.partition("-")
+            out.update(range(int(lo), int(hi or lo) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected horizons like 1-8 or 1,2,4, got {text!r}") from None
+    if not out or min(out) < 1:
+        raise argparse.ArgumentTypeError(f"horizons must be >= 1, got {text!r}")
+    return sorted(out)
+
+
+def time_it(fn: Callable[[], object], repeats: int, budget: float) -> float:
+    """Median seconds of up to ``repeats`` calls of ``fn``; stops repeating once ``budget`` s are spent."""
+    times: list[float] = []
+    spent = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t0
+        times.append(dt)
+        spent += dt
+        if spent > budget:
+            break
+    return statistics.median(times)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--max-seconds",
+        type=float,
+        default=60.0,
+        help="skip a planner at larger horizons once one decision took longer than this (default 60)",
+    )
+    parser.add_argument(
+        "--horizons",
+        type=parse_horizons,
+        default=parse_horizons("1-8"),
+        help="horizons to time, e.g. 1-8 or 1,2,4 (default 1-8)",
+    )
+    parser.add_argument("--repeats", type=int, default=5, help="decisions timed per cell (median; default 5)")
+    parser.add_argument("--start", type=int, default=0, help="free cell of the start belief (default 0)")
+    args = parser.parse_args(argv)
+
+    A, B, C = maze_model()
+    S, U = B.shape[0], B.shape[2]
+    if not 0 <= args.start < S or args.start == GOAL:
+        parser.error(f"--start must be a free cell in 0..{S - 1} other than the goal {GOAL}")
+    qs = np.eye(S)[args.start]
+
+    planners: dict[str, Callable[[int], object]] = {
+        "CAIF": lambda T: caif_efe(A, B, C, qs, T),
+        "SI (pruned)": lambda T: si_efe(A, B, C, qs, T, prune=True),
+        "SI (no pruning)": lambda T: si_efe(A, B, C, qs, T, prune=False),
+        "DPEFE": lambda T: efe_at_belief(dp_efe(A, B, C, T), qs, 0),
+    }
+
+    print(
+        f"machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}"
+    )
+    print(
+        f"model: deterministic 11x11 maze, S = {S} states, U = {U} actions, A = I, C one-hot at cell {GOAL}, "
+        f"start cell {args.start}"
+    )
+    print(
+        f"median of up to {args.repeats} decisions; planners slower than {args.max_seconds:g} s are skipped "
+        "at larger horizons\n"
+    )
+
+    names = list(planners)
+    header = f"{'T':>3} " + "".join(f"| {n + ' s':>17} {'x DPEFE':>9} " for n in names if n != "DPEFE")
+    header += f"| {'DPEFE s':>11}"
+    print(header)
+    print("-" * len(header))
+    sys.stdout.flush()
+
+    stopped: dict[str, str] = {}
+    for T in args.horizons:
+        seconds: dict[str, float] = {}
+        notes: dict[str, str] = {}
+        for name in names:
+            if name in stopped:
+                notes[name] = stopped[name]
+                continue
+            try:
+                seconds[name] = time_it(partial(planners[name], T), args.repeats, args.max_seconds)
+            except (IntractableError, MemoryError):
+                notes[name] = stopped[name] = "refused"
+                continue
+            if seconds[name] > args.max_seconds:
+                stopped[name] = f"skipped (> {args.max_seconds:g} s)"
+        dp = seconds.get("DPEFE")
+        row = f"{T:>3} "
+        for name in names:
+            if name == "DPEFE":
+                continue
+            if name in seconds:
+                ratio = f"{seconds[name] / dp:,.1f}" if dp else "-"
+                row += f"| {seconds[name]:>17.3e} {ratio:>9} "
+            else:
+                row += f"| {notes[name]:>27} "
+        row += f"| {dp:>11.3e}" if dp is not None else f"| {notes['DPEFE']:>11}"
+        print(row)
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

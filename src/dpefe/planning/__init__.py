@@ -1,0 +1,1 @@
+"""Planning schemes: DPEFE (backward induction), sophisticated inference, classical active inference."""
