@@ -1,0 +1,1 @@
+"""Experiments: configurations, the runner, the results store."""
