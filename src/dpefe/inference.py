@@ -11,7 +11,7 @@ import numpy as np
 
 from .maths import log_stable, softmax
 
-__all__ = ["predict_states", "predict_all_actions", "infer_states", "likelihood_of"]
+__all__ = ["SUPPORT_CAP", "belief_support", "predict_states", "predict_all_actions", "infer_states", "likelihood_of"]
 
 
 def likelihood_of(A: np.ndarray, obs: np.ndarray | int) -> np.ndarray:
@@ -29,23 +29,58 @@ def likelihood_of(A: np.ndarray, obs: np.ndarray | int) -> np.ndarray:
     return np.take_along_axis(A, obs[..., None, None], axis=-2)[..., 0, :]
 
 
-def predict_states(B: np.ndarray, qs: np.ndarray, action: np.ndarray | int) -> np.ndarray:
+#: Beliefs are handled through their ``SUPPORT_CAP`` largest entries when every other entry is negligible.
+SUPPORT_CAP = 16
+
+
+def belief_support(qs: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The entries of beliefs ``qs [N, S]`` worth computing with: ``(idx [N, K], full [N])``.
+
+    With ``tol > 0``, ``idx`` holds each row's ``K = SUPPORT_CAP`` largest entries (in index order) and ``full``
+    marks the rows with more than ``K`` entries above ``tol``, which must be computed with every entry; every entry
+    left out of a row not marked is ``<= tol``. With ``tol <= 0`` (or ``S <= K``) every entry is kept. ``K`` does not
+    depend on the other rows, so a run's numbers do not depend on its batch.
+    """
+    N, S = qs.shape
+    if tol <= 0 or S <= SUPPORT_CAP:
+        return np.broadcast_to(np.arange(S), (N, S)), np.zeros(N, dtype=bool)
+    idx = np.sort(np.argpartition(-qs, SUPPORT_CAP - 1, axis=1)[:, :SUPPORT_CAP], axis=1)
+    return idx, np.sum(qs > tol, axis=1) > SUPPORT_CAP
+
+
+def _on_support(compute, qs: np.ndarray, tol: float) -> np.ndarray:
+    """``compute(rows, idx)`` for every row, on the belief support, redone with every entry for rows that need it."""
+    idx, full = belief_support(qs, tol)
+    rows = np.arange(qs.shape[0])
+    out = compute(rows, idx)
+    if np.any(full):
+        wide = rows[full]
+        out[wide] = compute(wide, np.broadcast_to(np.arange(qs.shape[1]), (wide.size, qs.shape[1])))
+    return out
+
+
+def predict_states(B: np.ndarray, qs: np.ndarray, action: np.ndarray | int, *, tol: float = 0.0) -> np.ndarray:
     """Prior over the next state, ``B[:, :, u] @ qs`` (eq:prior).
 
     Args:
         B: ``[S, S, U]``, or ``[N, S, S, U]`` with one model per run.
         qs: ``[S]`` or ``[N, S]`` belief.
         action: ``u``, an int or ``[N]`` ints.
+        tol: belief entries ``<= tol`` may be skipped (:func:`belief_support`); 0 keeps all.
     Returns:
         ``[S]`` or ``[N, S]``.
     """
-    action = np.asarray(action)
     if qs.ndim == 1:
         return B[..., int(action)] @ qs
-    if B.ndim == 3:
-        return np.einsum("jin,ni->nj", B[:, :, action], qs)
-    rows = np.arange(qs.shape[0])
-    return np.einsum("nji,ni->nj", B[rows, :, :, action], qs)
+    action = np.asarray(action)
+
+    def compute(rows: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        w, u = np.take_along_axis(qs[rows], idx, axis=1), action[rows, None]
+        if B.ndim == 3:
+            return np.einsum("snk,nk->ns", B[:, idx, u], w)
+        return np.einsum("nks,nk->ns", B[rows[:, None], :, idx, u], w)
+
+    return _on_support(compute, qs, tol)
 
 
 def predict_all_actions(B: np.ndarray, qs: np.ndarray, *, tol: float = 0.0) -> np.ndarray:
@@ -54,17 +89,18 @@ def predict_all_actions(B: np.ndarray, qs: np.ndarray, *, tol: float = 0.0) -> n
     Args:
         B: ``[S, S, U]`` shared by all rows, or ``[N, S, S, U]`` one per row.
         qs: ``[N, S]`` beliefs.
-        tol: belief entries ``<= tol`` are skipped (0 keeps all); with concentrated beliefs this makes the cost
-            ``O(S U support)`` per row instead of ``O(S^2 U)``, and changes the result by at most ``tol`` per entry.
+        tol: belief entries ``<= tol`` may be skipped (:func:`belief_support`); 0 keeps all.
     Returns:
         ``[N, U, S]``.
     """
-    out = np.empty((qs.shape[0], B.shape[-1], B.shape[-3]))
-    for n in range(qs.shape[0]):
-        Bn = B if B.ndim == 3 else B[n]
-        support = np.flatnonzero(qs[n] > tol) if tol > 0 else slice(None)
-        out[n] = np.tensordot(qs[n, support], Bn[:, support, :], axes=([0], [1])).T
-    return out
+
+    def compute(rows: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        w = np.take_along_axis(qs[rows], idx, axis=1)
+        if B.ndim == 3:
+            return np.einsum("snku,nk->nus", B[:, idx, :], w)
+        return np.einsum("nksu,nk->nus", B[rows[:, None], :, idx, :], w)
+
+    return _on_support(compute, qs, tol)
 
 
 def infer_states(prior: np.ndarray, A: np.ndarray, obs: np.ndarray | int) -> np.ndarray:

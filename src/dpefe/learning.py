@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .inference import belief_support
 from .maths import onehot
 
 __all__ = [
@@ -53,10 +54,6 @@ def likelihood_count_update(obs: np.ndarray, qs: np.ndarray, *, num_obs: int) ->
     return onehot(obs, num_obs)[..., :, None] * qs[..., None, :]
 
 
-def _support(p: np.ndarray, tol: float) -> np.ndarray:
-    return np.flatnonzero(p > tol) if tol > 0 else np.arange(p.size)
-
-
 def add_transition_counts(
     b: np.ndarray,
     rows: np.ndarray,
@@ -75,16 +72,34 @@ def add_transition_counts(
         qs_prev, qs: ``[k, S]`` beliefs before and after the transition.
         actions: ``[k]`` actions taken.
         lr: learning rate scaling the counts.
-        tol: belief entries ``<= tol`` are left out of the outer product (0 keeps every entry; a tiny value such
-            as 1e-12 keeps the update ``O(support^2)`` instead of ``O(S^2)``, changing counts by at most ``tol``).
+        tol: belief entries ``<= tol`` may be left out of the outer product (:func:`~dpefe.inference.belief_support`;
+            0 keeps every entry); a tiny value such as 1e-12 makes the update ``O(support^2)`` instead of ``O(S^2)``
+            and changes each count by at most ``lr * tol``.
     """
-    for i, n in enumerate(rows):
-        after, before = _support(qs[i], tol), _support(qs_prev[i], tol)
-        b[n, after[:, None], before[None, :], actions[i]] += lr * np.outer(qs[i, after], qs_prev[i, before])
+    _check_distinct(rows)
+    after, wide_after = belief_support(qs, tol)
+    before, wide_before = belief_support(qs_prev, tol)
+    full = wide_after | wide_before
+    _add_outer(b, rows[~full], qs[~full], qs_prev[~full], after[~full], before[~full], actions[~full], lr)
+    if np.any(full):
+        every = np.broadcast_to(np.arange(qs.shape[1]), (int(full.sum()), qs.shape[1]))
+        _add_outer(b, rows[full], qs[full], qs_prev[full], every, every, actions[full], lr)
+
+
+def _add_outer(b, rows, qs, qs_prev, after, before, actions, lr) -> None:
+    w = np.take_along_axis(qs, after, axis=1)[:, :, None] * np.take_along_axis(qs_prev, before, axis=1)[:, None, :]
+    # Index tuples are distinct (distinct rows, distinct support entries), so the fancy += adds every term.
+    b[rows[:, None, None], after[:, :, None], before[:, None, :], np.asarray(actions)[:, None, None]] += lr * w
+
+
+def _check_distinct(rows: np.ndarray) -> None:
+    if np.unique(rows).size != np.size(rows):
+        raise ValueError("rows: each run may appear once in a count update (a repeated row would lose updates)")
 
 
 def add_likelihood_counts(a: np.ndarray, rows: np.ndarray, obs: np.ndarray, qs: np.ndarray, *, lr: float = 1.0) -> None:
     """In place, for a batch of runs: ``a[n, o_n, :] += lr * qs[i]`` for ``n = rows[i]`` (eq:liklihood)."""
+    _check_distinct(rows)
     a[rows, obs, :] += lr * qs
 
 

@@ -33,7 +33,7 @@ from enum import Enum
 import numpy as np
 
 from ..errors import ConfigError
-from ..inference import infer_states, predict_states
+from ..inference import belief_support, infer_states, predict_states
 from ..learning import add_likelihood_counts, add_transition_counts
 from ..maths import dirichlet_mean, log_stable, onehot, softmax
 from ..model import check_counts, check_distribution
@@ -77,6 +77,14 @@ def _counts(name: str, value: object, shape: tuple[int, ...], runs: int, epsilon
     return np.broadcast_to(arr, (runs, *shape)).copy()
 
 
+def _support_groups(qs: np.ndarray, tol: float):
+    """``(rows, idx)`` pairs covering every row: the rows handled on their belief support, then those needing all."""
+    idx, full = belief_support(qs, tol)
+    yield np.flatnonzero(~full), idx[~full]
+    if np.any(full):
+        yield np.flatnonzero(full), np.broadcast_to(np.arange(qs.shape[1]), (int(full.sum()), qs.shape[1]))
+
+
 class ActiveInferenceAgent(Agent):
     """Perception, learning and preferences for N runs; the planner is the subclass's.
 
@@ -98,6 +106,9 @@ class ActiveInferenceAgent(Agent):
         refresh: ``"step"`` (default) or ``"episode"`` (Algorithm 1); see the module docstring.
         replan_tolerance: a refresh counts as a change of the model (so planners recompute) when some entry of
             ``A`` or ``B`` moved by more than this (default 1e-3; 0: any change). ``C`` changes always count.
+        belief_tolerance: belief entries at or below this are left out of predictions and count updates
+            (:func:`dpefe.inference.belief_support`), so a step costs ``O(S * support)``, not ``O(S^2)``, while
+            counts and priors change by at most about ``S`` times this (default 1e-12; 0: exact).
         alpha: action precision, ``P(u) = softmax(log E - alpha * G(u))`` (the paper's footnote to eq:actdist).
     """
 
@@ -120,6 +131,7 @@ class ActiveInferenceAgent(Agent):
         learning_rate: float = 1.0,
         refresh: Refresh | str = Refresh.STEP,
         replan_tolerance: float = 1e-3,
+        belief_tolerance: float = 1e-12,
         alpha: float = 1.0,
     ) -> None:
         S, U = int(num_states), int(num_actions)
@@ -133,6 +145,7 @@ class ActiveInferenceAgent(Agent):
         self.learning_rate = check_positive("learning_rate", learning_rate)
         self.refresh = parse_choice("refresh", refresh, Refresh)
         self.replan_tolerance = check_positive("replan_tolerance", replan_tolerance, allow_zero=True)
+        self.belief_tolerance = check_positive("belief_tolerance", belief_tolerance, allow_zero=True)
         self.alpha = check_positive("alpha", alpha, allow_zero=True)
 
         # Likelihood.
@@ -214,22 +227,22 @@ class ActiveInferenceAgent(Agent):
         self.model_version[rows[change > self.replan_tolerance]] += 1
 
     def _refresh_step(self, rows: np.ndarray, qs_prev: np.ndarray, qs: np.ndarray, actions: np.ndarray) -> None:
-        """Recompute the columns one step's counts touched: ``B[:, s, u]`` for ``s`` where ``qs_prev > 0``, and
-        ``A[:, s]`` where ``qs > 0``."""
-        for i, n in enumerate(rows):
-            change = 0.0
-            if self.b is not None:
-                cols = np.flatnonzero(qs_prev[i] > 0)
-                new = dirichlet_mean(self.b[n][:, cols, actions[i]], axis=0)
-                change = np.abs(new - self.B[n][:, cols, actions[i]]).max()
-                self.B[n][:, cols, actions[i]] = new
-            if self.a is not None:
-                cols = np.flatnonzero(qs[i] > 0)
-                new = dirichlet_mean(self.a[n][:, cols], axis=0)
-                change = max(change, np.abs(new - self.A[n][:, cols]).max())
-                self.A[n][:, cols] = new
-            if change > self.replan_tolerance:
-                self.model_version[n] += 1
+        """Recompute the columns one step's counts touched: ``B[:, s, u]`` for ``s`` in the support of ``qs_prev``
+        and ``A[:, s]`` for ``s`` in the support of ``qs``."""
+        change = np.zeros(rows.size)
+        if self.b is not None:
+            for part, cols in _support_groups(qs_prev, self.belief_tolerance):
+                r, u = rows[part, None], actions[part, None]
+                new = dirichlet_mean(self.b[r, :, cols, u], axis=-1)  # [k, K, S']
+                change[part] = np.abs(new - self.B[r, :, cols, u]).max(axis=(1, 2))
+                self.B[r, :, cols, u] = new
+        if self.a is not None:
+            for part, cols in _support_groups(qs, self.belief_tolerance):
+                r = rows[part, None]
+                new = dirichlet_mean(self.a[r, :, cols], axis=-1)  # [k, K, O]
+                change[part] = np.maximum(change[part], np.abs(new - self.A[r, :, cols]).max(axis=(1, 2)))
+                self.A[r, :, cols] = new
+        self.model_version[rows[change > self.replan_tolerance]] += 1
 
     # ---------------------------------------------------------------- protocol
 
@@ -267,10 +280,10 @@ class ActiveInferenceAgent(Agent):
         actions = np.asarray(actions, dtype=np.intp).reshape(-1)
         obs = np.asarray(observations, dtype=np.intp).reshape(-1)
         qs_prev = self.qs[rows]
-        prior = predict_states(self.transitions(rows), qs_prev, actions)
+        prior = predict_states(self.transitions(rows), qs_prev, actions, tol=self.belief_tolerance)
         qs = infer_states(prior, self.likelihood(rows), obs)
         if self.b is not None:
-            add_transition_counts(self.b, rows, qs_prev, qs, actions, lr=self.learning_rate)
+            add_transition_counts(self.b, rows, qs_prev, qs, actions, lr=self.learning_rate, tol=self.belief_tolerance)
         if self.a is not None:
             add_likelihood_counts(self.a, rows, obs, qs, lr=self.learning_rate)
         if self.refresh is Refresh.STEP:

@@ -142,7 +142,7 @@ class AIFT1Agent(ActiveInferenceAgent):
         self._last_reward[rows] = 0.0
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
-        qs_next = predict_all_actions(self.transitions(rows), self.qs[rows])
+        qs_next = predict_all_actions(self.transitions(rows), self.qs[rows], tol=self.belief_tolerance)
         efe = one_step_efe_at_belief(
             self.likelihood(rows), qs_next, self.log_preferences(rows), ambiguity=self.ambiguity
         )

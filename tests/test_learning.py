@@ -1,0 +1,258 @@
+"""dpefe.learning: Dirichlet count updates against loops, in-place batch updates, Z-learning of preferences."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dpefe.learning import (
+    add_likelihood_counts,
+    add_transition_counts,
+    likelihood_count_update,
+    transition_count_update,
+    update_desirability,
+    z_learning_rate,
+)
+
+
+def loop_transition_update(qs_prev, qs, q_u):
+    """``out[s', s, u] = q_u[u] * qs[s'] * qs_prev[s]`` with explicit loops."""
+    S, U = qs.shape[0], q_u.shape[0]
+    out = np.zeros((S, S, U))
+    for sn in range(S):
+        for s in range(S):
+            for u in range(U):
+                out[sn, s, u] = q_u[u] * qs[sn] * qs_prev[s]
+    return out
+
+
+# --------------------------------------------------------------------------------------------- pure updates
+
+
+def test_transition_count_update_with_int_action_against_loop():
+    rng = np.random.default_rng(0)
+    S, U = 4, 3
+    qs_prev, qs = rng.dirichlet(np.ones(S), size=2)
+    for u in range(U):
+        got = transition_count_update(qs_prev, qs, u, num_actions=U)
+        assert got.shape == (S, S, U)
+        np.testing.assert_allclose(got, loop_transition_update(qs_prev, qs, np.eye(U)[u]), rtol=1e-14)
+        # only the slice of the action taken changes
+        assert np.all(np.delete(got, u, axis=-1) == 0)
+        assert got[:, :, u].sum() == pytest.approx(1.0)
+
+
+def test_transition_count_update_with_action_probabilities_against_loop():
+    rng = np.random.default_rng(1)
+    S, U = 3, 4
+    qs_prev, qs = rng.dirichlet(np.ones(S), size=2)
+    q_u = rng.dirichlet(np.ones(U))
+    got = transition_count_update(qs_prev, qs, q_u)
+    np.testing.assert_allclose(got, loop_transition_update(qs_prev, qs, q_u), rtol=1e-14)
+    assert got.sum() == pytest.approx(1.0)
+
+
+def test_transition_count_update_batched_against_loop():
+    rng = np.random.default_rng(2)
+    N, S, U = 5, 4, 3
+    qs_prev = rng.dirichlet(np.ones(S), size=N)
+    qs = rng.dirichlet(np.ones(S), size=N)
+    actions = rng.integers(U, size=N)
+    got = transition_count_update(qs_prev, qs, actions, num_actions=U)
+    assert got.shape == (N, S, S, U)
+    q_u = rng.dirichlet(np.ones(U), size=N)
+    got_p = transition_count_update(qs_prev, qs, q_u)
+    for n in range(N):
+        np.testing.assert_allclose(got[n], loop_transition_update(qs_prev[n], qs[n], np.eye(U)[actions[n]]))
+        np.testing.assert_allclose(got_p[n], loop_transition_update(qs_prev[n], qs[n], q_u[n]), rtol=1e-14)
+
+
+def test_transition_count_update_needs_num_actions_for_ints():
+    with pytest.raises(ValueError, match="num_actions"):
+        transition_count_update(np.ones(2) / 2, np.ones(2) / 2, 1)
+
+
+def test_likelihood_count_update_against_loop():
+    rng = np.random.default_rng(3)
+    O, S = 3, 4
+    qs = rng.dirichlet(np.ones(S))
+    for o in range(O):
+        got = likelihood_count_update(o, qs, num_obs=O)
+        want = np.zeros((O, S))
+        for s in range(S):
+            want[o, s] = qs[s]
+        np.testing.assert_array_equal(got, want)
+    N = 4
+    qsb = rng.dirichlet(np.ones(S), size=N)
+    obs = rng.integers(O, size=N)
+    got = likelihood_count_update(obs, qsb, num_obs=O)
+    assert got.shape == (N, O, S)
+    for n in range(N):
+        np.testing.assert_array_equal(got[n], likelihood_count_update(obs[n], qsb[n], num_obs=O))
+
+
+# --------------------------------------------------------------------------------------------- in-place batches
+
+
+@pytest.mark.parametrize("lr", [1.0, 0.3, 50.0])
+def test_add_transition_counts_in_place_equals_pure_version(lr):
+    rng = np.random.default_rng(4)
+    N, S, U = 6, 5, 3
+    b = rng.random((N, S, S, U)) + 0.1
+    rows = np.array([4, 1, 2])
+    k = rows.size
+    qs_prev = rng.dirichlet(np.ones(S), size=k)
+    qs = rng.dirichlet(np.ones(S), size=k)
+    actions = rng.integers(U, size=k)
+    want = b.copy()
+    want[rows] += lr * transition_count_update(qs_prev, qs, actions, num_actions=U)
+    before = b.copy()
+    out = add_transition_counts(b, rows, qs_prev, qs, actions, lr=lr)
+    assert out is None
+    np.testing.assert_allclose(b, want, rtol=1e-14)
+    untouched = np.setdiff1d(np.arange(N), rows)
+    np.testing.assert_array_equal(b[untouched], before[untouched])
+
+
+@pytest.mark.parametrize("lr", [1.0, 0.3])
+def test_add_likelihood_counts_in_place_equals_pure_version(lr):
+    rng = np.random.default_rng(5)
+    N, O, S = 6, 4, 5
+    a = rng.random((N, O, S)) + 0.1
+    rows = np.array([5, 0, 3])
+    qs = rng.dirichlet(np.ones(S), size=rows.size)
+    obs = rng.integers(O, size=rows.size)
+    want = a.copy()
+    want[rows] += lr * likelihood_count_update(obs, qs, num_obs=O)
+    before = a.copy()
+    add_likelihood_counts(a, rows, obs, qs, lr=lr)
+    np.testing.assert_allclose(a, want, rtol=1e-14)
+    untouched = np.setdiff1d(np.arange(N), rows)
+    np.testing.assert_array_equal(a[untouched], before[untouched])
+
+
+def concentrated_beliefs(rng, N, S, tol):
+    """3 large entries, 30 entries below ``tol``, zeros elsewhere; the last row wide (most entries above ``tol``)."""
+    qs = np.zeros((N, S))
+    for n in range(N - 1):
+        big, tiny = np.split(rng.choice(S, size=3 + 30, replace=False), [3])
+        qs[n, tiny] = rng.random(tiny.size) * tol
+        qs[n, big] = rng.dirichlet(np.ones(3)) * (1.0 - qs[n, tiny].sum())
+    qs[N - 1] = rng.dirichlet(np.ones(S))
+    qs[N - 1, :3] = 0.3 * tol
+    qs[N - 1] /= qs[N - 1].sum()
+    return qs
+
+
+@pytest.mark.parametrize("lr", [1.0, 4.0])
+def test_add_transition_counts_with_tol_changes_counts_by_at_most_tol(lr):
+    rng = np.random.default_rng(6)
+    N, S, U, tol = 5, 40, 2, 1e-6
+    b0 = rng.random((N, S, S, U)) + 0.1
+    rows = np.array([3, 0, 4, 1, 2])
+    qs_prev = concentrated_beliefs(rng, N, S, tol)
+    qs = np.roll(concentrated_beliefs(rng, N, S, tol), 1, axis=0)  # wide rows: last before, first after
+    actions = rng.integers(U, size=N)
+    exact, approx = b0.copy(), b0.copy()
+    add_transition_counts(exact, rows, qs_prev, qs, actions, lr=lr)
+    add_transition_counts(approx, rows, qs_prev, qs, actions, lr=lr, tol=tol)
+    want = b0.copy()
+    want[rows] += lr * transition_count_update(qs_prev, qs, actions, num_actions=U)
+    np.testing.assert_allclose(exact, want, rtol=1e-14)
+    diff = np.abs(approx - exact)
+    # each skipped entry qs[s'] qs_prev[s] has a factor <= tol and the other <= 1, so lr * tol bounds the change
+    assert diff.max() <= lr * tol
+    # and only entries where one of the factors is <= tol may differ
+    small = (qs[:, :, None] <= tol) | (qs_prev[:, None, :] <= tol)  # [k, S', S]
+    for i, n in enumerate(rows):
+        assert np.all(diff[n, :, :, actions[i]][~small[i]] <= 1e-13)
+        assert np.all(np.delete(diff[n], actions[i], axis=-1) == 0)
+
+
+def test_add_transition_counts_with_tol_does_not_depend_on_the_batch():
+    rng = np.random.default_rng(7)
+    N, S, U, tol = 4, 40, 2, 1e-6
+    b0 = rng.random((N, S, S, U)) + 0.1
+    qs_prev = concentrated_beliefs(rng, N, S, tol)
+    qs = np.roll(concentrated_beliefs(rng, N, S, tol), 1, axis=0)  # wide rows: last before, first after
+    actions = rng.integers(U, size=N)
+    together = b0.copy()
+    add_transition_counts(together, np.arange(N), qs_prev, qs, actions, tol=tol)
+    apart = b0.copy()
+    for n in range(N):
+        add_transition_counts(apart, np.array([n]), qs_prev[[n]], qs[[n]], actions[[n]], tol=tol)
+    np.testing.assert_allclose(apart, together, rtol=1e-15, atol=0)
+
+
+def test_add_transition_counts_with_tol_equals_exact_for_point_beliefs():
+    S, U = 6, 2
+    b = np.ones((2, S, S, U))
+    exact = b.copy()
+    qs_prev = np.eye(S)[[1, 4]]
+    qs = np.eye(S)[[2, 0]]
+    add_transition_counts(b, np.array([0, 1]), qs_prev, qs, np.array([1, 0]), tol=1e-12)
+    add_transition_counts(exact, np.array([0, 1]), qs_prev, qs, np.array([1, 0]))
+    np.testing.assert_array_equal(b, exact)
+    assert b[0, 2, 1, 1] == 2.0 and b[1, 0, 4, 0] == 2.0
+    assert b.sum() == 2 * S * S * U + 2
+
+
+# --------------------------------------------------------------------------------------------- preferences
+
+
+def test_z_learning_rate():
+    assert z_learning_rate(10.0, 0) == 1.0
+    assert z_learning_rate(10.0, 10) == pytest.approx(0.5)
+    np.testing.assert_allclose(z_learning_rate(3.0, np.array([0, 1, 3, 9])), [1.0, 0.75, 0.5, 0.25])
+
+
+def test_update_desirability_hand_worked_sequence():
+    # c = [1, 1, 1]; e = 2 so eta_t = 2 / (2 + t)
+    # t = 1: o 0 -> 1, r = 0, eta = 2/3: c[0] = (1/3) * 1 + (2/3) * 1 * c[1] = 1           -> [1, 1, 1]
+    # t = 2: o 1 -> 2, r = 1, eta = 1/2: c[1] = (1/2) * 1 + (1/2) * e * 1 = (1 + e) / 2    -> [1, (1+e)/2, 1]
+    # t = 3: o 2 -> 2, r = 2, eta = 2/5: c[2] = (3/5) * 1 + (2/5) * e^2 * 1 (o_t == o_{t+1}, the old value)
+    c = np.ones(3)
+    steps = [(0, 1, 0.0), (1, 2, 1.0), (2, 2, 2.0)]
+    for t, (o, o_next, r) in enumerate(steps, start=1):
+        c_new = update_desirability(c, o, o_next, r, z_learning_rate(2.0, t))
+        assert c_new is not c
+        c = c_new
+    np.testing.assert_allclose(c, [1.0, (1 + math.e) / 2, 0.6 + 0.4 * math.e**2], rtol=1e-14)
+
+
+def test_update_desirability_does_not_modify_its_input():
+    c = np.array([1.0, 2.0])
+    update_desirability(c, 0, 1, 0.5, 0.5)
+    np.testing.assert_array_equal(c, [1.0, 2.0])
+
+
+def test_update_desirability_batched_equals_single_rows():
+    # three rows, each taking its own hand-worked steps (row 2 with o_t == o_{t+1} throughout)
+    c0 = np.array([[1.0, 2.0, 3.0], [0.5, 0.5, 0.5], [2.0, 1.0, 4.0]])
+    seq = [
+        (np.array([0, 2, 1]), np.array([1, 0, 1]), np.array([0.0, 1.0, -1.0])),
+        (np.array([1, 0, 1]), np.array([1, 2, 1]), np.array([0.5, 0.0, 2.0])),
+        (np.array([2, 1, 1]), np.array([0, 1, 1]), np.array([1.0, 1.0, 0.0])),
+    ]
+    c = c0.copy()
+    singles = [c0[n].copy() for n in range(3)]
+    for t, (o, o_next, r) in enumerate(seq, start=1):
+        eta = z_learning_rate(4.0, np.full(3, t))
+        c = update_desirability(c, o, o_next, r, eta)
+        for n in range(3):
+            singles[n] = update_desirability(singles[n], o[n], o_next[n], r[n], eta[n])
+    np.testing.assert_allclose(c, np.stack(singles), rtol=1e-14)
+    # row 2 by hand: only c[1] changes, c1 <- (1 - eta) c1 + eta e^r c1 = c1 (1 - eta + eta e^r)
+    c1 = 1.0
+    for t, r in enumerate([-1.0, 2.0, 0.0], start=1):
+        eta = 4.0 / (4.0 + t)
+        c1 *= 1 - eta + eta * math.exp(r)
+    np.testing.assert_allclose(c[2], [2.0, c1, 4.0], rtol=1e-14)
+    # row 0 by hand: t=1: c0 = (1-.8)*1 + .8*1*2 = 1.8; t=2: o 1->1, r=.5, eta=2/3: c1 = 2/3 + (2/3) e^.5 * 2 ...
+    eta1, eta2, eta3 = 0.8, 4 / 6, 4 / 7
+    r0 = [1.0 - eta1 + eta1 * 2.0, 2.0, 3.0]
+    r0[1] = (1 - eta2) * r0[1] + eta2 * math.exp(0.5) * r0[1]
+    r0[2] = (1 - eta3) * r0[2] + eta3 * math.e * r0[0]
+    np.testing.assert_allclose(c[0], r0, rtol=1e-14)
