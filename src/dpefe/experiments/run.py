@@ -19,7 +19,10 @@ from .agents import PRESETS, build_agent
 from .runner import RunResult, run_seeds
 from .store import ResultsStore
 
-__all__ = ["RunConfig", "AgentSummary", "run_experiment", "summarise"]
+__all__ = ["RunConfig", "AgentSummary", "run_experiment", "summarise", "PLANNING_AGENTS"]
+
+#: Agents whose planning horizon ``--horizon`` sets.
+PLANNING_AGENTS = ("dpefe", "caif", "si")
 
 
 @dataclass(frozen=True)
@@ -36,7 +39,7 @@ class RunConfig:
         seeds: number of runs per agent; their seeds are ``seed_start .. seed_start + seeds - 1``.
         seed_start: the first seed.
         episodes: episodes per run.
-        horizon: planning horizon for the planning agents (None: each agent's default).
+        horizon: planning horizon of the agents that plan over one (:data:`PLANNING_AGENTS`; None: their default).
         batch_size: runs stepped together (None: all seeds of an agent in one batch).
         name: experiment name in the store (None: derived from the task).
     """
@@ -70,6 +73,10 @@ class RunConfig:
             raise ConfigError("batch_size", f"expected a whole number >= 1, got {self.batch_size!r}")
         if not self.agents:
             raise ConfigError("agent", "expected at least one agent")
+        if self.horizon is not None and not any(a in PLANNING_AGENTS for a in self.agents):
+            raise ConfigError(
+                "horizon", f"none of {', '.join(self.agents)} plans over a horizon ({', '.join(PLANNING_AGENTS)} do)"
+            )
 
     def task(self) -> GridTask:
         """The grid-world task this run is on."""
@@ -106,7 +113,7 @@ class RunConfig:
 
     def agent_config(self, agent: str) -> dict:
         options = dict(self.agent_options)
-        if self.horizon is not None:
+        if self.horizon is not None and agent in PLANNING_AGENTS:
             options["horizon"] = self.horizon
         return {"preset": self.preset, "options": options}
 

@@ -138,7 +138,7 @@ def run_seeds(
         batch_size: runs stepped together.
     """
     seeds = [int(s) for s in seeds]
-    size = len(seeds) if batch_size is None else max(1, int(batch_size))
+    size = max(1, len(seeds) if batch_size is None else int(batch_size))
     out: list[RunResult] = []
     for i in range(0, len(seeds), size):
         batch = seeds[i : i + size]

@@ -1,0 +1,7 @@
+"""``python -m dpefe``: the ``dpefe`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())
