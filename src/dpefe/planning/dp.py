@@ -174,7 +174,8 @@ class _BackgroundPlusSparse:
 
         With ``qo = x0 r + Q`` (``r = A @ 1``, ``Q = A @ R`` sparse), ``sum_o qo_o log qo_o`` is the background's
         closed form ``x0 log(x0) sum(r) + x0 sum(r log r)`` plus, over the nonzeros of ``Q``,
-        ``f(x0 r_o + Q_o) - f(x0 r_o)`` with ``f(x) = x log x``; and ``sum_o qo_o log C_o = x0 (r . log C) + Q . log C``.
+        ``f(x0 r_o + Q_o) - f(x0 r_o)`` with ``f(x) = x log x``; and
+        ``sum_o qo_o log C_o = x0 (r . log C) + Q . log C``.
         """
         k, U, S = self.k, self.U, self.S
         O = A.shape[0]
