@@ -12,7 +12,7 @@ planned with the paper's horizon ``T = 80``, ``A = I`` and ``C`` one-hot at the 
 4. a batch of ``N = 8`` runs with different learned-shape ``B`` in one call against 8 separate calls.
 
 Every figure is the median of repeats measured in this run on this machine; nothing is asserted. The published
-code's ~160 s per plan (case 1's setting) is quoted as reported by its authors, not measured here.
+code's ~160 s per plan (case 1's setting) is a reported figure, not measured here.
 
     python benchmarks/dp_efe_speed.py [--repeats 5] [--horizon 80] [--naive-horizon 2] [--batch 8]
 """

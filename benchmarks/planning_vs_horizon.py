@@ -1,16 +1,16 @@
 """Wall time of one planning decision against the horizon: CAIF, SI (pruned and not) and DPEFE.
 
-The model is the true model of the paper's deterministic 11x11 maze (fig:c_complexity, Table
-tab:egcompcomplex), built here from the maze file alone (package data ``dpefe.envs`` /
-``mazes/maze-11x11.txt``, ``1`` wall, ``0`` free; states are the free cells in row-major order; actions North,
-South, East, West; a move into a wall stays put; ``A = I``; ``C`` one-hot at the goal, free cell 37). Each
+The model is the paper's deterministic 11x11 maze (fig:c_complexity, Table tab:egcompcomplex): ``A = I``, ``C``
+one-hot at the goal (free cell 37), and either the true ``B`` (``--model true``: every action has one outcome, so
+the SI tree branches only over actions) or a learned-shape ``B`` (``--model learned``: every outcome possible, as
+for an agent that learns ``B`` from a flat prior; SI then branches over observations too). Each
 planner makes one decision from a fixed start belief (a point belief on ``--start``), repeated a few times;
 the table reports the median seconds per decision and the ratio to DPEFE at the same horizon. A planner that
 took more than ``--max-seconds`` at one horizon is skipped at the larger ones; one that refuses
 (``IntractableError``: the enumeration or tree would not fit in memory) is marked refused from then on. Times
 are measurements on this machine only; nothing is asserted.
 
-    python benchmarks/planning_vs_horizon.py [--max-seconds 60] [--horizons 1-8] [--repeats 5] [--start 0]
+    python benchmarks/planning_vs_horizon.py [--model true|learned] [--max-seconds 60] [--horizons 1-8]
 """
 
 from __future__ import annotations
@@ -23,33 +23,29 @@ import sys
 import time
 from collections.abc import Callable
 from functools import partial
-from importlib import resources
 
 import numpy as np
 
+from dpefe.envs import paper_task
 from dpefe.errors import IntractableError
+from dpefe.maths import dirichlet_mean
 from dpefe.planning.classical import caif_efe
 from dpefe.planning.dp import dp_efe, efe_at_belief
 from dpefe.planning.sophisticated import si_efe
 
-GOAL = 37
-MOVES = {"N": (-1, 0), "S": (1, 0), "E": (0, 1), "W": (0, -1)}
 
-
-def maze_model(name: str = "maze-11x11.txt", goal: int = GOAL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(A, B, C)`` of the deterministic maze: ``A = I [S, S]``, ``B [S, S, 4]``, ``C`` one-hot at goal."""
-    text = resources.files("dpefe.envs").joinpath("mazes", name).read_text(encoding="utf-8")
-    grid = np.array([[int(c) for c in line.split()] for line in text.splitlines() if line.strip()])
-    free = [(int(r), int(c)) for r, c in zip(*np.nonzero(grid == 0), strict=True)]  # row-major order
-    index = {cell: i for i, cell in enumerate(free)}
-    S, U = len(free), len(MOVES)
-    B = np.zeros((S, S, U))
-    for s, (r, c) in enumerate(free):
-        for u, (dr, dc) in enumerate(MOVES.values()):
-            B[index.get((r + dr, c + dc), s), s, u] = 1.0
+def maze_model(learned: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """``(A, B, C, goal)`` of the deterministic 11x11 maze: ``A = I``, ``C`` one-hot at the goal, and ``B`` the true
+    (0/1) transitions or, with ``learned``, a learned-shape ``B``: the Dirichlet mean of 3 counts per true move plus
+    a flat prior of ``1/S`` per entry, so every next state is possible and every observation is a branch."""
+    task = paper_task("maze-11x11")
+    S = task.num_states
+    B = task.transition_matrix()
+    if learned:
+        B = dirichlet_mean(3 * B + 1 / S, axis=0)
     C = np.zeros(S)
-    C[goal] = 1.0
-    return np.eye(S), B, C
+    C[task.goal] = 1.0
+    return np.eye(S), B, C, task.goal
 
 
 def parse_horizons(text: str) -> list[int]:
@@ -97,9 +93,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--repeats", type=int, default=5, help="decisions timed per cell (median; default 5)")
     parser.add_argument("--start", type=int, default=0, help="free cell of the start belief (default 0)")
+    parser.add_argument(
+        "--model",
+        choices=("true", "learned"),
+        default="true",
+        help="the maze's true B (one outcome per move) or a learned-shape B (every outcome possible)",
+    )
     args = parser.parse_args(argv)
 
-    A, B, C = maze_model()
+    A, B, C, GOAL = maze_model(args.model == "learned")
     S, U = B.shape[0], B.shape[2]
     if not 0 <= args.start < S or args.start == GOAL:
         parser.error(f"--start must be a free cell in 0..{S - 1} other than the goal {GOAL}")
@@ -117,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}"
     )
     print(
-        f"model: deterministic 11x11 maze, S = {S} states, U = {U} actions, A = I, C one-hot at cell {GOAL}, "
+        f"model: deterministic 11x11 maze, {args.model} B, S = {S} states, U = {U} actions, A = I, "
+        f"C one-hot at cell {GOAL}, "
         f"start cell {args.start}"
     )
     print(
