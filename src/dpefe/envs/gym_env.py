@@ -17,7 +17,7 @@ from gymnasium import spaces
 from ..errors import ConfigError, InputError
 from .gridworld import NUM_ACTIONS, GridTask, _is_int, paper_task
 from .maze import Maze
-from .vector import GridCopies, check_seed
+from .vector import GridCopies, TrueModel, check_seed
 
 __all__ = ["GridWorldEnv"]
 
@@ -32,7 +32,7 @@ _PAPER_ARGUMENTS = {
 }
 
 
-class GridWorldEnv(gymnasium.Env[int, int]):
+class GridWorldEnv(TrueModel, gymnasium.Env[int, int]):
     """A grid-world task as a ``gymnasium.Env``: observations ``Discrete(S)``, actions ``Discrete(4)``.
 
     Args:
@@ -86,33 +86,6 @@ class GridWorldEnv(gymnasium.Env[int, int]):
         self.render_mode = render_mode
         self.observation_space = spaces.Discrete(task.num_observations)
         self.action_space = spaces.Discrete(NUM_ACTIONS)
-
-    # -- the truth ----------------------------------------------------------------------------------------
-
-    @property
-    def task(self) -> GridTask:
-        """The rules (its ``goal`` is the initial goal; the current one is ``info["goal"]``)."""
-        return self._task
-
-    @property
-    def A(self) -> np.ndarray:  # noqa: N802
-        """True likelihood ``[O, S]`` (raises ConfigError in the reference noise model)."""
-        return self._task.likelihood()
-
-    @property
-    def B(self) -> np.ndarray:  # noqa: N802
-        """True transitions ``[S, S, U]``."""
-        return self._task.transition_matrix()
-
-    @property
-    def D(self) -> np.ndarray:  # noqa: N802
-        """True initial-state prior ``[S]``."""
-        return self._task.initial_prior()
-
-    @property
-    def observation_kernel(self) -> np.ndarray:
-        """``[O, S, U]``: ``P(o | s_new, u)``."""
-        return self._task.observation_kernel()
 
     # -- the API ------------------------------------------------------------------------------------------
 

@@ -49,6 +49,37 @@ def _fresh_seed() -> int:
     return int(np.random.SeedSequence().entropy)  # type: ignore[arg-type]
 
 
+class TrueModel:
+    """The truth an environment exposes for model-based agents and tests: its task and ``A``, ``B``, ``D``."""
+
+    _task: GridTask
+
+    @property
+    def task(self) -> GridTask:
+        """The rules (its ``goal`` is the initial goal; the current one is ``info["goal"]``)."""
+        return self._task
+
+    @property
+    def A(self) -> np.ndarray:  # noqa: N802
+        """True likelihood ``[O, S]`` (raises ConfigError in the reference noise model)."""
+        return self._task.likelihood()
+
+    @property
+    def B(self) -> np.ndarray:  # noqa: N802
+        """True transitions ``[S, S, U]``."""
+        return self._task.transition_matrix()
+
+    @property
+    def D(self) -> np.ndarray:  # noqa: N802
+        """True initial-state prior ``[S]`` for the task's goal (starts avoid the current goal)."""
+        return self._task.initial_prior()
+
+    @property
+    def observation_kernel(self) -> np.ndarray:
+        """``[O, S, U]``: ``P(o | s_new, u)``."""
+        return self._task.observation_kernel()
+
+
 class GridCopies:
     """The state of N copies of a task: positions, goals, episode counters, step counts, random streams.
 
@@ -134,7 +165,7 @@ class GridCopies:
         return rewards, stepped
 
 
-class GridWorldVectorEnv(gymnasium.vector.VectorEnv):
+class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
     """``num_envs`` independent copies of a :class:`~dpefe.envs.gridworld.GridTask`, stepped with numpy.
 
     Autoreset is disabled (``metadata["autoreset_mode"] = AutoresetMode.DISABLED``): reset the copies that
@@ -169,33 +200,6 @@ class GridWorldVectorEnv(gymnasium.vector.VectorEnv):
         self.single_action_space = spaces.Discrete(NUM_ACTIONS)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-
-    # -- the truth ----------------------------------------------------------------------------------------
-
-    @property
-    def task(self) -> GridTask:
-        """The rules every copy follows (its ``goal`` is the initial goal)."""
-        return self._task
-
-    @property
-    def A(self) -> np.ndarray:  # noqa: N802
-        """True likelihood ``[O, S]`` (raises ConfigError in the reference noise model)."""
-        return self._task.likelihood()
-
-    @property
-    def B(self) -> np.ndarray:  # noqa: N802
-        """True transitions ``[S, S, U]``."""
-        return self._task.transition_matrix()
-
-    @property
-    def D(self) -> np.ndarray:  # noqa: N802
-        """True initial-state prior ``[S]`` for the task's goal (starts avoid each copy's current goal)."""
-        return self._task.initial_prior()
-
-    @property
-    def observation_kernel(self) -> np.ndarray:
-        """``[O, S, U]``: ``P(o | s_new, u)``."""
-        return self._task.observation_kernel()
 
     @property
     def seeds(self) -> tuple[int | None, ...]:
