@@ -22,11 +22,35 @@ from dpefe.envs import paper_task
 from dpefe.errors import ConfigError, InputError, ModelError
 from dpefe.inference import predict_all_actions
 from dpefe.maths import LOG_FLOOR, log_stable
+from dpefe.planning import dp
 from dpefe.planning.dp import dp_efe, efe_at_belief, one_step_efe
 from dpefe.planning.one_step import one_step_efe_at_belief
 
 FLOOR = 1e-16  # SPEC §2: "Logs use a floor (e.g. 1e-16)"
 LF = -math.log(FLOOR)  # the risk of an outcome that C gives probability 0
+
+
+@pytest.fixture(autouse=True)
+def structure_on_small_models(monkeypatch):
+    """The background-plus-sparse operator is only chosen from SPARSE_MIN_STATES states up; these tests use small
+    models, so lower the bar to exercise it (exploit_structure=False still multiplies densely)."""
+    monkeypatch.setattr(dp, "SPARSE_MIN_STATES", 1)
+
+
+def test_the_default_bar_picks_the_structured_operator_on_a_learned_31x31_model(monkeypatch):
+    monkeypatch.undo()
+    task = paper_task("maze-31x31")
+    S = task.num_states
+    assert S >= dp.SPARSE_MIN_STATES
+    B = (3 * task.transition_matrix() + 1 / S) / 4
+    B = B / B.sum(axis=0)
+    C = np.full(S, 1e-3)
+    C[task.goal] = 1.0
+    C /= C.sum()
+    assert dp._BackgroundPlusSparse(B, ()).sparse
+    np.testing.assert_allclose(
+        dp_efe(np.eye(S), B, C, 20), dp_efe(np.eye(S), B, C, 20, exploit_structure=False), rtol=1e-12, atol=1e-9
+    )
 
 
 def test_floor_is_the_documented_one():

@@ -15,9 +15,9 @@ transition operators provide them:
 
 - dense: ``O(U S^2)`` per backward step;
 - sparse slices (a list of scipy matrices): ``O(U S + nnz(B))``;
-- background plus sparse residual, chosen automatically for a dense ``B`` whose columns are their minimum plus a
-  sparse residual, ``B[:, s, u] = x0[s, u] + R[:, s, u]`` — a true sparse ``B``, or one learned from a flat
-  Dirichlet prior (every entry no count has touched equals its column's minimum): ``O(U S + nnz(R))`` per step and
+- background plus sparse residual, chosen automatically (from ``SPARSE_MIN_STATES`` states up, where it pays)
+  for a dense ``B`` whose columns are their minimum plus a sparse residual, ``B[:, s, u] = x0[s, u] + R[:, s, u]``
+  — a true sparse ``B``, or one learned from a flat Dirichlet prior (every entry no count has touched equals its column's minimum): ``O(U S + nnz(R))`` per step and
   for the risk too when ``A`` is sparse. The split is exact for any ``B``.
 
 So the cost of a plan is ``O(T U (S + nnz))`` with the paper's sparse dynamics, against ``O(S U^T)`` for policy
@@ -36,10 +36,12 @@ from ..errors import ConfigError, ModelError
 from ..maths import entropy, log_stable
 from ..model import SUM_TOLERANCE, check_distribution, check_model_shapes
 
-__all__ = ["dp_efe", "efe_at_belief", "one_step_efe", "SPARSE_SHARE"]
+__all__ = ["dp_efe", "efe_at_belief", "one_step_efe", "SPARSE_SHARE", "SPARSE_MIN_STATES"]
 
 #: A dense ``B`` (or ``A``) is treated as sparse when at most this share of its residual entries are nonzero.
 SPARSE_SHARE = 0.2
+#: ... and when it has at least this many states: below, dense products are faster than sparse ones.
+SPARSE_MIN_STATES = 64
 
 Operator = Callable[[np.ndarray], np.ndarray]
 
@@ -277,7 +279,8 @@ def dp_efe(
                 f"batch axes do not match: A {A_.shape[:-2]}, B {B_.shape[:-3]}, C {log_c.shape[:-1]} "
                 "(each must be absent or equal)",
             ) from None
-        structured = _BackgroundPlusSparse(B_, batch) if exploit_structure and B_.shape[:-3] in ((), batch) else None
+        use = exploit_structure and B_.shape[-2] >= SPARSE_MIN_STATES and B_.shape[:-3] in ((), batch)
+        structured = _BackgroundPlusSparse(B_, batch) if use else None
         if (
             structured is not None
             and not structured.sparse
