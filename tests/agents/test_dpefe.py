@@ -222,7 +222,9 @@ def test_episode_replan_follows_decision_t_of_the_plan_at_step_t(beyond):
 def test_receding_always_reads_the_first_decision():
     T, alpha = 5, 3.0
     cls = spy(DPEFEAgent)
-    agent = cls(S, U, seeds=[0], B=MAZE.transition_matrix(), C=dense_preference(), horizon=T, alpha=alpha)
+    agent = cls(
+        S, U, seeds=[0], B=MAZE.transition_matrix(), C=dense_preference(), horizon=T, alpha=alpha, replan="receding"
+    )
     step_loop(agent, MAZE, steps=2 * T, env_seed=5)
     G = agent.plan()
     for _, qs, p in agent.history:
@@ -298,7 +300,7 @@ def test_plans_with_learned_B_are_bounded_by_first_visits_of_state_action_pairs(
     # A first visit of (s, u) moves the column B[:, s, u] from flat to (almost) one-hot: a model change. A later
     # visit moves it by about S * epsilon / n^2, far below the default tolerance 1e-3: no change, no new plan.
     # So the plans are: the first one, one after each first visit, and one after C is learned at the goal.
-    agent = build_agent("dpefe", MAZE, [0, 1], horizon=40, refresh="step")
+    agent = build_agent("dpefe", MAZE, [0, 1], horizon=40, refresh="step", replan="receding")
     out = step_loop(agent, MAZE, steps=400, env_seed=11)
     for n in range(2):
         pairs = len({(o, u) for o, u, *_ in out["transitions"][n]})
@@ -307,7 +309,7 @@ def test_plans_with_learned_B_are_bounded_by_first_visits_of_state_action_pairs(
         assert pairs <= plans <= pairs + 2 <= pairs + episodes + 1, (plans, pairs, episodes)
         assert plans < 400 / 2  # far fewer plans than steps
     # With tolerance 0 every step changes the model, so the receding agent plans at every step.
-    agent0 = build_agent("dpefe", MAZE, [0, 1], horizon=40, refresh="step", replan_tolerance=0.0)
+    agent0 = build_agent("dpefe", MAZE, [0, 1], horizon=40, refresh="step", replan="receding", replan_tolerance=0.0)
     step_loop(agent0, MAZE, steps=120, env_seed=11)
     np.testing.assert_array_equal(agent0.plans_computed, [120, 120])
 
@@ -346,3 +348,16 @@ def test_reference_priors_differ_between_seeds_but_not_between_batches():
     ss = [run_seed_sequences(s)[1] for s in (1, 2, 3, 4)]
     np.testing.assert_array_equal(random_transition_prior(ss[2:3], S, U)[0], random_transition_prior(ss, S, U)[2])
     assert not np.allclose(random_transition_prior(ss[:1], S, U), random_transition_prior(ss[1:2], S, U))
+
+
+def test_small_moves_of_the_model_add_up_to_a_change():
+    # Column B[:, 0, 0] starts at [1/2, 1/2] (flat prior 1) and after n visits of 0 -> 0 is [(1+n)/(2+n), ...]:
+    # the moves are 1/6, 1/12, 1/20, ... each below the tolerance 0.2, but the first two add up to 1/4 > 0.2.
+    agent = DPEFEAgent(2, 1, seeds=[0], b=1.0, epsilon=1e-16, C=np.array([0.5, 0.5]), replan_tolerance=0.2)
+    agent.reset(np.array([0]))
+    versions = []
+    for _ in range(4):
+        agent.observe(np.array([0]), np.array([0]), np.array([0.0]), np.array([False]), np.array([False]))
+        versions.append(int(agent.model_version[0]))
+    np.testing.assert_allclose(agent.B[0, :, 0, 0], [5 / 6, 1 / 6])
+    assert versions == [0, 1, 1, 1]  # 1/6 + 1/12 > 0.2 at the second step; then 1/20 + 1/30 is not yet

@@ -104,8 +104,9 @@ class ActiveInferenceAgent(Agent):
         epsilon: the small count added to every learned prior (Algorithm 1).
         learning_rate: scales every count update.
         refresh: ``"step"`` (default) or ``"episode"`` (Algorithm 1); see the module docstring.
-        replan_tolerance: a refresh counts as a change of the model (so planners recompute) when some entry of
-            ``A`` or ``B`` moved by more than this (default 1e-3; 0: any change). ``C`` changes always count.
+        replan_tolerance: the model counts as changed (so planners recompute) once the entries of ``A`` or ``B``
+            have moved, summed over refreshes since the last change, by more than this (default 1e-3; 0: any move).
+            A change of ``C`` always counts.
         belief_tolerance: belief entries at or below this are left out of predictions and count updates
             (:func:`dpefe.inference.belief_support`), so a step costs ``O(S * support)``, not ``O(S^2)``, while
             counts and priors change by at most about ``S`` times this (default 1e-12; 0: exact).
@@ -193,6 +194,7 @@ class ActiveInferenceAgent(Agent):
         self.total_steps = np.zeros(N, dtype=np.int64)
         #: Bumped whenever a run's model (A, B or C) changes; planners cache on it.
         self.model_version = np.zeros(N, dtype=np.int64)
+        self._drift = np.zeros(N)  # how far the means moved since model_version last changed
 
     # ---------------------------------------------------------------- model access
 
@@ -224,7 +226,15 @@ class ActiveInferenceAgent(Agent):
             new = dirichlet_mean(self.a[rows], axis=-2)
             change = np.maximum(change, np.abs(new - self.A[rows]).max(axis=(1, 2)))
             self.A[rows] = new
-        self.model_version[rows[change > self.replan_tolerance]] += 1
+        self._note_change(rows, change)
+
+    def _note_change(self, rows: np.ndarray, change: np.ndarray) -> None:
+        """Add ``change`` (the largest move of a mean this refresh) to each row's drift since its model version
+        last changed; a row whose drift passes ``replan_tolerance`` gets a new version (its plans are stale)."""
+        self._drift[rows] += change
+        moved = rows[self._drift[rows] > self.replan_tolerance]
+        self.model_version[moved] += 1
+        self._drift[moved] = 0.0
 
     def _refresh_step(self, rows: np.ndarray, qs_prev: np.ndarray, qs: np.ndarray, actions: np.ndarray) -> None:
         """Recompute the columns one step's counts touched: ``B[:, s, u]`` for ``s`` in the support of ``qs_prev``
@@ -242,7 +252,7 @@ class ActiveInferenceAgent(Agent):
                 new = dirichlet_mean(self.a[r, :, cols], axis=-1)  # [k, K, O]
                 change[part] = np.maximum(change[part], np.abs(new - self.A[r, :, cols]).max(axis=(1, 2)))
                 self.A[r, :, cols] = new
-        self.model_version[rows[change > self.replan_tolerance]] += 1
+        self._note_change(rows, change)
 
     # ---------------------------------------------------------------- protocol
 

@@ -5,15 +5,22 @@ DPEFE plans with :func:`dpefe.planning.dp.dp_efe` — a table ``G[k, u, s]`` for
 of the model (``A``, ``B``, ``C``), it is recomputed only when the model changed; the re-planning policy decides
 which decision index ``k`` the agent reads:
 
-- ``replan="receding"`` (default): every step is the first decision of a horizon-``T`` plan made on the current
-  model (``k = 0``; the table is refreshed whenever the model changed);
+- ``replan="episode"`` (default): one plan per episode, made on the model as it is when the episode starts and
+  followed step by step (``k`` = steps into the episode), as Algorithm 1 and the published code do;
 - ``replan="model-change"``: a plan starts at each episode and whenever the model changed, and is followed
   (``k`` = steps since it started) until the next change;
-- ``replan="episode"``: one plan per episode, made on the model as it is when the episode starts, followed step by
-  step and never refreshed within the episode (the published code).
+- ``replan="receding"``: every step is the first decision of a horizon-``T`` plan made on the current model
+  (``k = 0``; the table is recomputed whenever the model changed).
 
-When a followed plan runs out (``k == T``), ``beyond_horizon="replan"`` (default) starts a new one and
-``beyond_horizon="random"`` takes uniformly random actions until the episode ends (the published code).
+When a followed plan runs out (``k == T``), ``beyond_horizon="replan"`` (default) starts a new one on the model as
+it is then and ``beyond_horizon="random"`` takes uniformly random actions until the episode ends (the published
+code). A model "changed" when one of its means moved, in total since the last plan, by more than the agent's
+``replan_tolerance``, or when ``C`` changed.
+
+Measured on the 11x11 maze (5 seeds x 30 episodes, mean steps of the last 10 episodes; time for all of it):
+deterministic, episode 19.4 (0.8 s) against model-change 20.5 (1.4 s) and receding 30.9 (1.7 s); stochastic,
+episode 36.3 (7.8 s) against model-change 32.4 (68 s). Per-episode plans learn as well and cost a fraction, which is
+why they are the default.
 """
 
 from __future__ import annotations
@@ -75,7 +82,7 @@ class DPEFEAgent(ActiveInferenceAgent):
         horizon: ``T``, decisions planned (default 80, the paper's).
         gamma: precision of the action distribution inside the plan (default 1).
         ambiguity: include the expected-ambiguity term (default True).
-        replan: ``"receding"`` (default), ``"model-change"`` or ``"episode"`` (see the module docstring).
+        replan: ``"episode"`` (default), ``"model-change"`` or ``"receding"`` (see the module docstring).
         beyond_horizon: ``"replan"`` (default) or ``"random"``.
     """
 
@@ -91,7 +98,7 @@ class DPEFEAgent(ActiveInferenceAgent):
         horizon: int = 80,
         gamma: float = 1.0,
         ambiguity: bool = True,
-        replan: Replan | str = Replan.RECEDING,
+        replan: Replan | str = Replan.EPISODE,
         beyond_horizon: BeyondHorizon | str = BeyondHorizon.REPLAN,
         **model: object,
     ) -> None:
