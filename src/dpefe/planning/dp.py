@@ -17,8 +17,9 @@ transition operators provide them:
 - sparse slices (a list of scipy matrices): ``O(U S + nnz(B))``;
 - background plus sparse residual, chosen automatically (from ``SPARSE_MIN_STATES`` states up, where it pays)
   for a dense ``B`` whose columns are their minimum plus a sparse residual, ``B[:, s, u] = x0[s, u] + R[:, s, u]``
-  — a true sparse ``B``, or one learned from a flat Dirichlet prior (every entry no count has touched equals its column's minimum): ``O(U S + nnz(R))`` per step and
-  for the risk too when ``A`` is sparse. The split is exact for any ``B``.
+  — a true sparse ``B``, or one learned from a flat Dirichlet prior (every entry no count has touched equals its
+  column's minimum): ``O(U S + nnz(R))`` per step, and for the risk too when ``A`` is sparse. The split is exact
+  for any ``B``.
 
 So the cost of a plan is ``O(T U (S + nnz))`` with the paper's sparse dynamics, against ``O(S U^T)`` for policy
 enumeration.
