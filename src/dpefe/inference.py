@@ -7,11 +7,21 @@ a distribution.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .maths import log_stable, softmax
 
-__all__ = ["SUPPORT_CAP", "belief_support", "predict_states", "predict_all_actions", "infer_states", "likelihood_of"]
+__all__ = [
+    "SUPPORT_CAP",
+    "belief_support",
+    "support_groups",
+    "predict_states",
+    "predict_all_actions",
+    "infer_states",
+    "likelihood_of",
+]
 
 
 def likelihood_of(A: np.ndarray, obs: np.ndarray | int) -> np.ndarray:
@@ -48,14 +58,30 @@ def belief_support(qs: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.nda
     return idx, np.sum(qs > tol, axis=1) > SUPPORT_CAP
 
 
-def _on_support(compute, qs: np.ndarray, tol: float) -> np.ndarray:
-    """``compute(rows, idx)`` for every row, on the belief support, redone with every entry for rows that need it."""
-    idx, full = belief_support(qs, tol)
-    rows = np.arange(qs.shape[0])
-    out = compute(rows, idx)
+def support_groups(beliefs: Sequence[np.ndarray], tol: float):
+    """Split the rows of beliefs ``[N, S]`` (one or more, e.g. before and after a step) into those computed on their
+    supports and those computed with every entry (a row is in the second group when any of its beliefs has more
+    than ``SUPPORT_CAP`` entries above ``tol``). Yields ``(rows [k], [idx [k, K] per belief])`` for each non-empty
+    group (for no rows at all, one empty group)."""
+    supports = [belief_support(q, tol) for q in beliefs]
+    full = np.logical_or.reduce([f for _, f in supports])
+    narrow = np.flatnonzero(~full)
+    if narrow.size or not np.any(full):
+        yield narrow, [idx[narrow] for idx, _ in supports]
     if np.any(full):
-        wide = rows[full]
-        out[wide] = compute(wide, np.broadcast_to(np.arange(qs.shape[1]), (wide.size, qs.shape[1])))
+        wide = np.flatnonzero(full)
+        every = np.broadcast_to(np.arange(beliefs[0].shape[1]), (wide.size, beliefs[0].shape[1]))
+        yield wide, [every] * len(beliefs)
+
+
+def _on_support(compute, qs: np.ndarray, tol: float) -> np.ndarray:
+    """``compute(rows, idx)`` for each group of :func:`support_groups`, gathered into one array in row order."""
+    out = None
+    for rows, (idx,) in support_groups([qs], tol):
+        part = compute(rows, idx)
+        if out is None:
+            out = np.empty((qs.shape[0],) + part.shape[1:])
+        out[rows] = part
     return out
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .inference import belief_support
+from .inference import support_groups
 from .maths import onehot
 
 __all__ = [
@@ -77,19 +77,12 @@ def add_transition_counts(
             and changes each count by at most ``lr * tol``.
     """
     _check_distinct(rows)
-    after, wide_after = belief_support(qs, tol)
-    before, wide_before = belief_support(qs_prev, tol)
-    full = wide_after | wide_before
-    _add_outer(b, rows[~full], qs[~full], qs_prev[~full], after[~full], before[~full], actions[~full], lr)
-    if np.any(full):
-        every = np.broadcast_to(np.arange(qs.shape[1]), (int(full.sum()), qs.shape[1]))
-        _add_outer(b, rows[full], qs[full], qs_prev[full], every, every, actions[full], lr)
-
-
-def _add_outer(b, rows, qs, qs_prev, after, before, actions, lr) -> None:
-    w = np.take_along_axis(qs, after, axis=1)[:, :, None] * np.take_along_axis(qs_prev, before, axis=1)[:, None, :]
-    # Index tuples are distinct (distinct rows, distinct support entries), so the fancy += adds every term.
-    b[rows[:, None, None], after[:, :, None], before[:, None, :], np.asarray(actions)[:, None, None]] += lr * w
+    actions = np.asarray(actions)
+    for part, (after, before) in support_groups([qs, qs_prev], tol):
+        w = np.take_along_axis(qs[part], after, axis=1)[:, :, None]
+        w = w * np.take_along_axis(qs_prev[part], before, axis=1)[:, None, :]
+        # Index tuples are distinct (distinct rows, distinct support entries), so the fancy += adds every term.
+        b[rows[part, None, None], after[:, :, None], before[:, None, :], actions[part, None, None]] += lr * w
 
 
 def _check_distinct(rows: np.ndarray) -> None:

@@ -33,7 +33,7 @@ from enum import Enum
 import numpy as np
 
 from ..errors import ConfigError
-from ..inference import belief_support, infer_states, predict_states
+from ..inference import infer_states, predict_states, support_groups
 from ..learning import add_likelihood_counts, add_transition_counts
 from ..maths import dirichlet_mean, log_stable, onehot, softmax
 from ..model import check_counts, check_distribution
@@ -75,14 +75,6 @@ def _counts(name: str, value: object, shape: tuple[int, ...], runs: int, epsilon
     if arr.shape not in (shape, (runs, *shape)):
         raise ConfigError(name, f"expected prior counts of shape {shape} or {(runs, *shape)}, got {arr.shape}")
     return np.broadcast_to(arr, (runs, *shape)).copy()
-
-
-def _support_groups(qs: np.ndarray, tol: float):
-    """``(rows, idx)`` pairs covering every row: the rows handled on their belief support, then those needing all."""
-    idx, full = belief_support(qs, tol)
-    yield np.flatnonzero(~full), idx[~full]
-    if np.any(full):
-        yield np.flatnonzero(full), np.broadcast_to(np.arange(qs.shape[1]), (int(full.sum()), qs.shape[1]))
 
 
 class ActiveInferenceAgent(Agent):
@@ -241,13 +233,13 @@ class ActiveInferenceAgent(Agent):
         and ``A[:, s]`` for ``s`` in the support of ``qs``."""
         change = np.zeros(rows.size)
         if self.b is not None:
-            for part, cols in _support_groups(qs_prev, self.belief_tolerance):
+            for part, (cols,) in support_groups([qs_prev], self.belief_tolerance):
                 r, u = rows[part, None], actions[part, None]
                 new = dirichlet_mean(self.b[r, :, cols, u], axis=-1)  # [k, K, S']
                 change[part] = np.abs(new - self.B[r, :, cols, u]).max(axis=(1, 2))
                 self.B[r, :, cols, u] = new
         if self.a is not None:
-            for part, cols in _support_groups(qs, self.belief_tolerance):
+            for part, (cols,) in support_groups([qs], self.belief_tolerance):
                 r = rows[part, None]
                 new = dirichlet_mean(self.a[r, :, cols], axis=-1)  # [k, K, O]
                 change[part] = np.maximum(change[part], np.abs(new - self.A[r, :, cols]).max(axis=(1, 2)))
