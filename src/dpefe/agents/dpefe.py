@@ -158,16 +158,13 @@ class DPEFEAgent(ActiveInferenceAgent):
                 self.transitions(stale),
                 None,
                 self.horizon,
-                log_C=self._log_preferences(stale),
+                log_C=log_stable(self.C[stale]),
                 gamma=self.gamma,
                 ambiguity=self.ambiguity,
             )
             self._plan_version[stale] = self.model_version[stale]
             self.plans_computed[stale] += 1
         return self._G[rows]
-
-    def _log_preferences(self, rows: np.ndarray) -> np.ndarray:
-        return log_stable(self.C[rows])
 
     def _start_episode(self, rows: np.ndarray) -> None:
         self._episode_start[rows] = True

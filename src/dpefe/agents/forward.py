@@ -17,16 +17,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import IntractableError
 from ..maths import log_stable, softmax
-from ..planning.classical import (
-    caif_efe,
-    enumeration_bytes,
-    first_action_marginal,
-    format_bytes,
-    policy_posterior,
-    resolve_memory_limit,
-)
+from ..planning.classical import caif_efe, check_enumeration_fits, first_action_marginal, policy_posterior
 from ..planning.sophisticated import si_efe
 from ..streams import SeedLike
 from .active_inference import ActiveInferenceAgent
@@ -78,16 +70,9 @@ class CAIFAgent(_ForwardPlanner):
         self.ambiguity = bool(ambiguity)
         self.memory_limit = memory_limit
         self.force = bool(force)
-        need = enumeration_bytes(self.num_states, self.num_obs, self.num_actions, self.horizon)
-        limit = resolve_memory_limit(memory_limit)
-        if need > limit and not force:
-            count = self.num_actions**self.horizon
-            raise IntractableError(
-                "horizon",
-                f"CAIF with horizon {self.horizon} enumerates {self.num_actions}**{self.horizon} = {count:,} "
-                f"policies, about {format_bytes(need)} against a limit of {format_bytes(limit)}; "
-                "use a shorter horizon, the DPEFE agent, or force=True",
-            )
+        check_enumeration_fits(
+            self.num_states, self.num_obs, self.num_actions, self.horizon, memory_limit=memory_limit, force=force
+        )
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
         p = np.empty((rows.size, self.num_actions))

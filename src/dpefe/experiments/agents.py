@@ -20,7 +20,7 @@ from ..agents.base import Agent
 from ..envs.gridworld import GridTask
 from ..errors import ConfigError
 
-__all__ = ["build_agent", "PRESETS", "REFERENCE_E"]
+__all__ = ["build_agent", "PRESETS", "REFERENCE_E", "PLANNING_AGENTS"]
 
 PRESETS = ("paper", "reference")
 
@@ -29,6 +29,8 @@ REFERENCE_E = {"maze-11x11": 12000.0, "maze-21x21": 30000.0, "maze-31x31": 80000
 _REFERENCE_E_GOAL_CHANGE = {"maze-21x21": 40000.0, "maze-31x31": 40000.0}
 
 _PLANNERS = (DPEFEAgent, AIFT1Agent, CAIFAgent, SIAgent)
+#: Agents that plan over a horizon (``horizon=``, ``dpefe run --horizon``).
+PLANNING_AGENTS = tuple(cls.name for cls in (DPEFEAgent, CAIFAgent, SIAgent))
 
 
 def build_agent(
@@ -53,7 +55,7 @@ def build_agent(
     cls = AGENTS[name]
     S, U = task.num_states, task.num_actions
     options = {k: v for k, v in options.items() if v is not None}
-    if "horizon" in options and cls not in (DPEFEAgent, CAIFAgent, SIAgent):
+    if "horizon" in options and name not in PLANNING_AGENTS:
         raise ConfigError("horizon", f"agent {name!r} does not take a planning horizon")
     try:
         if preset == "reference":

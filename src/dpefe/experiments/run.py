@@ -8,21 +8,18 @@ time, and writes each run as soon as it finishes; :func:`summarise` reads the st
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..envs import MAZE_NAMES, GridWorldVectorEnv, paper_task
 from ..envs.gridworld import GridTask
 from ..errors import ConfigError
-from .agents import PRESETS, build_agent
+from .agents import PLANNING_AGENTS, PRESETS, build_agent
 from .runner import RunResult, run_seeds
 from .store import ResultsStore
 
-__all__ = ["RunConfig", "AgentSummary", "run_experiment", "summarise", "PLANNING_AGENTS"]
-
-#: Agents whose planning horizon ``--horizon`` sets.
-PLANNING_AGENTS = ("dpefe", "caif", "si")
+__all__ = ["RunConfig", "AgentSummary", "run_experiment", "summarise"]
 
 
 @dataclass(frozen=True)
@@ -208,8 +205,3 @@ def summarise(store: ResultsStore, config: RunConfig) -> list[AgentSummary]:
             )
         )
     return out
-
-
-def config_dict(config: RunConfig) -> dict:
-    """``config`` as plain data (for printing and storing)."""
-    return asdict(config)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..agents.base import Agent
+from ..streams import spawn_seeds
 from .store import EpisodeRow
 
 __all__ = ["run_batch", "run_seeds", "run_seed_sequences", "RunResult"]
@@ -31,7 +32,7 @@ class RunResult:
 
 def run_seed_sequences(seed: int) -> tuple[np.random.SeedSequence, np.random.SeedSequence]:
     """The environment's and the agent's seeds of run ``seed``."""
-    env_seed, agent_seed = np.random.SeedSequence(int(seed)).spawn(2)
+    env_seed, agent_seed = spawn_seeds(int(seed), 2)
     return env_seed, agent_seed
 
 

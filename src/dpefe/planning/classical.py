@@ -25,7 +25,14 @@ from ..maths import entropy, log_stable, softmax
 from ..model import check_distribution, check_model_shapes
 from .dp import _check_gamma, _check_horizon
 
-__all__ = ["caif_efe", "policy_posterior", "first_action_marginal", "enumeration_bytes", "available_memory"]
+__all__ = [
+    "caif_efe",
+    "policy_posterior",
+    "first_action_marginal",
+    "enumeration_bytes",
+    "check_enumeration_fits",
+    "available_memory",
+]
 
 #: Used when neither /proc/meminfo nor os.sysconf tells the machine's memory.
 _FALLBACK_MEMORY = 4 * 2**30
@@ -96,6 +103,23 @@ def _check_model(A: object, B: object, C: object, qs: object) -> tuple[np.ndarra
     return A_, B_, C_, qs_
 
 
+def check_enumeration_fits(
+    num_states: int, num_obs: int, num_actions: int, horizon: int, *, memory_limit: float | None, force: bool
+) -> None:
+    """Raise :class:`IntractableError` (field ``horizon``), naming the policy count and the memory estimate, when
+    enumerating ``num_actions**horizon`` policies would need more than ``memory_limit`` (unless ``force``)."""
+    limit = resolve_memory_limit(memory_limit)
+    need = enumeration_bytes(num_states, num_obs, num_actions, horizon)
+    if need > limit and not force:
+        U, T = num_actions, horizon
+        raise IntractableError(
+            "horizon",
+            f"classical active inference at horizon {T} enumerates {U}**{T} = {U**T:,} policies and needs "
+            f"about {format_bytes(need)}, more than the limit of {format_bytes(limit)}; use a shorter "
+            "horizon, DPEFE (dp_efe), a larger memory_limit, or force=True to enumerate anyway",
+        )
+
+
 def caif_efe(
     A: np.ndarray,
     B: np.ndarray,
@@ -132,15 +156,7 @@ def caif_efe(
     A_, B_, C_, qs_ = _check_model(A, B, C, qs)
     n_obs, S = A_.shape
     U = B_.shape[2]
-    limit = resolve_memory_limit(memory_limit)
-    need = enumeration_bytes(S, n_obs, U, T)
-    if need > limit and not force:
-        raise IntractableError(
-            "horizon",
-            f"classical active inference at horizon {T} enumerates {U}**{T} = {U**T:,} policies and needs "
-            f"about {format_bytes(need)}, more than the limit of {format_bytes(limit)}; use a shorter "
-            "horizon, DPEFE (dp_efe), a larger memory_limit, or force=True to enumerate anyway",
-        )
+    check_enumeration_fits(S, n_obs, U, T, memory_limit=memory_limit, force=force)
 
     # step[s, u * S + s'] = B[s', s, u]: one matmul moves every prefix belief through every action, and the
     # row of the result for prefix p and action u is p * U + u (lexicographic order, first action most
