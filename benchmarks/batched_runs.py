@@ -16,10 +16,10 @@ import statistics
 import time
 
 import numpy as np
-
-from dpefe.envs import GridWorldVectorEnv, paper_task
 from dpefe.experiments.agents import build_agent
 from dpefe.experiments.runner import run_seeds
+
+from dpefe.envs import GridWorldVectorEnv, paper_task
 
 
 def measure(agent: str, task, seeds: list[int], episodes: int, batch_size: int) -> tuple[float, int, list]:

@@ -29,10 +29,10 @@ from collections.abc import Callable
 import numpy as np
 import scipy
 import scipy.sparse as sp
-
-from dpefe.envs import paper_task
 from dpefe.maths import dirichlet_mean, entropy, log_stable, softmax
 from dpefe.planning.dp import dp_efe
+
+from dpefe.envs import paper_task
 
 #: Seconds per plan of the published code for the 31x31 maze at T = 80, as reported (not measured here).
 REPORTED_SECONDS = 160.0

@@ -25,13 +25,13 @@ from collections.abc import Callable
 from functools import partial
 
 import numpy as np
-
-from dpefe.envs import paper_task
 from dpefe.errors import IntractableError
 from dpefe.maths import dirichlet_mean
 from dpefe.planning.classical import caif_efe
 from dpefe.planning.dp import dp_efe, efe_at_belief
 from dpefe.planning.sophisticated import si_efe
+
+from dpefe.envs import paper_task
 
 
 def maze_model(learned: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:

@@ -5,8 +5,8 @@ from importlib.metadata import entry_points
 
 import pytest
 
-from dpefe.agents import AGENTS
-from dpefe.cli import main
+from dpefe import AGENTS
+from dpefe._src.cli import main
 
 
 def run_cli(capsys, *argv):
@@ -138,4 +138,4 @@ def test_help_of_the_command_and_each_subcommand_says_what_it_does():
 
 def test_the_console_script_is_installed():
     (script,) = [e for e in entry_points(group="console_scripts") if e.name == "dpefe"]
-    assert script.value == "dpefe.cli:main"
+    assert script.value == "dpefe._src.cli:main"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dpefe.inference import infer_states, likelihood_of, predict_all_actions, predict_states
+from dpefe._src.inference import infer_states, likelihood_of, predict_all_actions, predict_states
 
 
 def random_B(rng, S, U, batch=()):

@@ -1,4 +1,5 @@
-"""dpefe.learning: Dirichlet count updates against loops, in-place batch updates, Z-learning of preferences."""
+"""The dense learning rules: Dirichlet count updates against loops, in-place batch updates, Z-learning of
+preferences."""
 
 from __future__ import annotations
 
@@ -7,11 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from dpefe.learning import (
+from dpefe._src.learning import (
     add_likelihood_counts,
     add_transition_counts,
-    likelihood_count_update,
-    transition_count_update,
     update_desirability,
     z_learning_rate,
 )
@@ -28,76 +27,27 @@ def loop_transition_update(qs_prev, qs, q_u):
     return out
 
 
-# --------------------------------------------------------------------------------------------- pure updates
+def transition_count_update(qs_prev, qs, actions, num_actions):
+    """The increment of ``b [k, S, S, U]`` for a batch of transitions, by loops (eq:learning)."""
+    return np.stack(
+        [loop_transition_update(p, q, np.eye(num_actions)[u]) for p, q, u in zip(qs_prev, qs, actions, strict=True)]
+    )
 
 
-def test_transition_count_update_with_int_action_against_loop():
-    rng = np.random.default_rng(0)
-    S, U = 4, 3
-    qs_prev, qs = rng.dirichlet(np.ones(S), size=2)
-    for u in range(U):
-        got = transition_count_update(qs_prev, qs, u, num_actions=U)
-        assert got.shape == (S, S, U)
-        np.testing.assert_allclose(got, loop_transition_update(qs_prev, qs, np.eye(U)[u]), rtol=1e-14)
-        # only the slice of the action taken changes
-        assert np.all(np.delete(got, u, axis=-1) == 0)
-        assert got[:, :, u].sum() == pytest.approx(1.0)
-
-
-def test_transition_count_update_with_action_probabilities_against_loop():
-    rng = np.random.default_rng(1)
-    S, U = 3, 4
-    qs_prev, qs = rng.dirichlet(np.ones(S), size=2)
-    q_u = rng.dirichlet(np.ones(U))
-    got = transition_count_update(qs_prev, qs, q_u)
-    np.testing.assert_allclose(got, loop_transition_update(qs_prev, qs, q_u), rtol=1e-14)
-    assert got.sum() == pytest.approx(1.0)
-
-
-def test_transition_count_update_batched_against_loop():
-    rng = np.random.default_rng(2)
-    N, S, U = 5, 4, 3
-    qs_prev = rng.dirichlet(np.ones(S), size=N)
-    qs = rng.dirichlet(np.ones(S), size=N)
-    actions = rng.integers(U, size=N)
-    got = transition_count_update(qs_prev, qs, actions, num_actions=U)
-    assert got.shape == (N, S, S, U)
-    q_u = rng.dirichlet(np.ones(U), size=N)
-    got_p = transition_count_update(qs_prev, qs, q_u)
-    for n in range(N):
-        np.testing.assert_allclose(got[n], loop_transition_update(qs_prev[n], qs[n], np.eye(U)[actions[n]]))
-        np.testing.assert_allclose(got_p[n], loop_transition_update(qs_prev[n], qs[n], q_u[n]), rtol=1e-14)
-
-
-def test_transition_count_update_needs_num_actions_for_ints():
-    with pytest.raises(ValueError, match="num_actions"):
-        transition_count_update(np.ones(2) / 2, np.ones(2) / 2, 1)
-
-
-def test_likelihood_count_update_against_loop():
-    rng = np.random.default_rng(3)
-    O, S = 3, 4
-    qs = rng.dirichlet(np.ones(S))
-    for o in range(O):
-        got = likelihood_count_update(o, qs, num_obs=O)
-        want = np.zeros((O, S))
-        for s in range(S):
-            want[o, s] = qs[s]
-        np.testing.assert_array_equal(got, want)
-    N = 4
-    qsb = rng.dirichlet(np.ones(S), size=N)
-    obs = rng.integers(O, size=N)
-    got = likelihood_count_update(obs, qsb, num_obs=O)
-    assert got.shape == (N, O, S)
-    for n in range(N):
-        np.testing.assert_array_equal(got[n], likelihood_count_update(obs[n], qsb[n], num_obs=O))
+def likelihood_count_update(obs, qs, num_obs):
+    """The increment of ``a [k, O, S]``: ``outer(onehot(o), qs)`` (eq:liklihood), by loops."""
+    out = np.zeros((len(obs), num_obs, qs.shape[-1]))
+    for n, (o, q) in enumerate(zip(obs, qs, strict=True)):
+        for s in range(q.size):
+            out[n, o, s] = q[s]
+    return out
 
 
 # --------------------------------------------------------------------------------------------- in-place batches
 
 
 @pytest.mark.parametrize("lr", [1.0, 0.3, 50.0])
-def test_add_transition_counts_in_place_equals_pure_version(lr):
+def test_add_transition_counts_in_place_equals_loops(lr):
     rng = np.random.default_rng(4)
     N, S, U = 6, 5, 3
     b = rng.random((N, S, S, U)) + 0.1
@@ -107,7 +57,7 @@ def test_add_transition_counts_in_place_equals_pure_version(lr):
     qs = rng.dirichlet(np.ones(S), size=k)
     actions = rng.integers(U, size=k)
     want = b.copy()
-    want[rows] += lr * transition_count_update(qs_prev, qs, actions, num_actions=U)
+    want[rows] += lr * transition_count_update(qs_prev, qs, actions, U)
     before = b.copy()
     out = add_transition_counts(b, rows, qs_prev, qs, actions, lr=lr)
     assert out is None
@@ -117,7 +67,7 @@ def test_add_transition_counts_in_place_equals_pure_version(lr):
 
 
 @pytest.mark.parametrize("lr", [1.0, 0.3])
-def test_add_likelihood_counts_in_place_equals_pure_version(lr):
+def test_add_likelihood_counts_in_place_equals_loops(lr):
     rng = np.random.default_rng(5)
     N, O, S = 6, 4, 5
     a = rng.random((N, O, S)) + 0.1
@@ -125,7 +75,7 @@ def test_add_likelihood_counts_in_place_equals_pure_version(lr):
     qs = rng.dirichlet(np.ones(S), size=rows.size)
     obs = rng.integers(O, size=rows.size)
     want = a.copy()
-    want[rows] += lr * likelihood_count_update(obs, qs, num_obs=O)
+    want[rows] += lr * likelihood_count_update(obs, qs, O)
     before = a.copy()
     add_likelihood_counts(a, rows, obs, qs, lr=lr)
     np.testing.assert_allclose(a, want, rtol=1e-14)
@@ -159,7 +109,7 @@ def test_add_transition_counts_with_tol_changes_counts_by_at_most_tol(lr):
     add_transition_counts(exact, rows, qs_prev, qs, actions, lr=lr)
     add_transition_counts(approx, rows, qs_prev, qs, actions, lr=lr, tol=tol)
     want = b0.copy()
-    want[rows] += lr * transition_count_update(qs_prev, qs, actions, num_actions=U)
+    want[rows] += lr * transition_count_update(qs_prev, qs, actions, U)
     np.testing.assert_allclose(exact, want, rtol=1e-14)
     diff = np.abs(approx - exact)
     # each skipped entry qs[s'] qs_prev[s] has a factor <= tol and the other <= 1, so lr * tol bounds the change
@@ -216,16 +166,17 @@ def test_update_desirability_hand_worked_sequence():
     c = np.ones(3)
     steps = [(0, 1, 0.0), (1, 2, 1.0), (2, 2, 2.0)]
     for t, (o, o_next, r) in enumerate(steps, start=1):
-        c_new = update_desirability(c, o, o_next, r, z_learning_rate(2.0, t))
-        assert c_new is not c
-        c = c_new
+        assert update_desirability(c, o, o_next, r, z_learning_rate(2.0, t)) is None
     np.testing.assert_allclose(c, [1.0, (1 + math.e) / 2, 0.6 + 0.4 * math.e**2], rtol=1e-14)
 
 
-def test_update_desirability_does_not_modify_its_input():
-    c = np.array([1.0, 2.0])
-    update_desirability(c, 0, 1, 0.5, 0.5)
-    np.testing.assert_array_equal(c, [1.0, 2.0])
+def test_update_desirability_changes_only_the_named_rows_and_entries():
+    c = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]])
+    before = c.copy()
+    update_desirability(c, np.array([2]), np.array([0]), np.array([0.0]), np.array([0.5]), rows=np.array([1]))
+    want = before.copy()
+    want[1, 2] = 0.5 * 6.0 + 0.5 * 4.0
+    np.testing.assert_array_equal(c, want)
 
 
 def test_update_desirability_batched_equals_single_rows():
@@ -240,9 +191,9 @@ def test_update_desirability_batched_equals_single_rows():
     singles = [c0[n].copy() for n in range(3)]
     for t, (o, o_next, r) in enumerate(seq, start=1):
         eta = z_learning_rate(4.0, np.full(3, t))
-        c = update_desirability(c, o, o_next, r, eta)
+        update_desirability(c, o, o_next, r, eta)
         for n in range(3):
-            singles[n] = update_desirability(singles[n], o[n], o_next[n], r[n], eta[n])
+            update_desirability(singles[n], o[n], o_next[n], r[n], eta[n])
     np.testing.assert_allclose(c, np.stack(singles), rtol=1e-14)
     # row 2 by hand: only c[1] changes, c1 <- (1 - eta) c1 + eta e^r c1 = c1 (1 - eta + eta e^r)
     c1 = 1.0

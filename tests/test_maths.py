@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from dpefe.maths import LOG_FLOOR, dirichlet_mean, entropy, kl_divergence, log_stable, onehot, softmax
+from dpefe._src.maths import LOG_FLOOR, dirichlet_mean, entropy, kl_divergence, log_stable, onehot, softmax
 
 # --------------------------------------------------------------------------------------------- softmax
 

@@ -1,12 +1,15 @@
-"""dpefe.model: GenerativeModel construction, defaults, Dirichlet means, and refusal of every bad input."""
+"""The one model type: GenerativeModel construction from every representation (dense, sparse, fully observed,
+Dirichlet states dense and sparse), defaults, means, and refusal of every bad input."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
-from dpefe.errors import InputError, ModelError
-from dpefe.model import GenerativeModel, check_counts, check_distribution, check_model_shapes
+from dpefe import Dirichlet, FullyObserved, GenerativeModel, InputError, ModelError
+from dpefe._src import checks
+from dpefe._src.tables import ColumnTable
 
 
 def random_model(seed=0, O=3, S=4, U=2):
@@ -27,19 +30,27 @@ def test_create_keeps_arrays_and_sizes():
     m = GenerativeModel.create(A, B, C, D, E)
     np.testing.assert_array_equal(m.A, A)
     np.testing.assert_array_equal(m.B, B)
-    np.testing.assert_array_equal(m.C, C)
+    np.testing.assert_allclose(m.C, C, rtol=1e-12)
+    np.testing.assert_allclose(m.log_C, np.log(C), rtol=1e-12)
     np.testing.assert_array_equal(m.D, D)
     np.testing.assert_array_equal(m.E, E)
     assert (m.num_obs, m.num_states, m.num_actions) == (3, 4, 2)
-    assert m.a is None and m.b is None
+    assert m.batch_shape == () and m.batch_size is None
 
 
-def test_create_defaults_are_uniform():
+def test_create_defaults_are_uniform_and_no_preference():
     A, B, *_ = random_model(O=3, S=5, U=4)
     m = GenerativeModel.create(A, B)
-    np.testing.assert_allclose(m.C, np.full(3, 1 / 3))
+    assert m.log_C is None and m.C is None
     np.testing.assert_allclose(m.D, np.full(5, 1 / 5))
     np.testing.assert_allclose(m.E, np.full(4, 1 / 4))
+
+
+def test_log_preferences_may_be_unnormalised():
+    A, B, *_ = random_model()
+    m = GenerativeModel.create(A, B, log_C=[1.0, 0.0, -2.0])
+    np.testing.assert_array_equal(m.log_C, [1.0, 0.0, -2.0])
+    np.testing.assert_allclose(m.C, np.exp([1.0, 0.0, -2.0]) / np.exp([1.0, 0.0, -2.0]).sum())
 
 
 def test_create_accepts_lists_and_converts_to_float():
@@ -62,33 +73,57 @@ def test_create_tolerates_rounding_in_sums():
     GenerativeModel.create(A, B)  # within SUM_TOLERANCE
 
 
-def test_from_counts_means():
+def test_dirichlet_means_dense_and_sparse():
     rng = np.random.default_rng(5)
     a = rng.random((3, 4)) + 0.1
-    b = rng.random((4, 4, 2)) + 0.1
-    m = GenerativeModel.from_counts(a, b)
+    b = rng.random((4, 4, 2)) * (rng.random((4, 4, 2)) < 0.4) + 0.1
+    dense_a, dense_b = Dirichlet.from_counts(a, ndim=2), Dirichlet.from_counts(b, ndim=3)
+    sparse_b = Dirichlet.from_counts(b, ndim=3, sparse=True)
+    m = GenerativeModel.create(dense_a, sparse_b)
+    assert m.A is dense_a and m.B is sparse_b and sparse_b.sparse and not dense_b.sparse
     for s in range(4):
-        np.testing.assert_allclose(m.A[:, s], a[:, s] / a[:, s].sum(), rtol=1e-14)
+        np.testing.assert_allclose(dense_a.mean()[:, s], a[:, s] / a[:, s].sum(), rtol=1e-14)
         for u in range(2):
-            np.testing.assert_allclose(m.B[:, s, u], b[:, s, u] / b[:, s, u].sum(), rtol=1e-14)
-    np.testing.assert_array_equal(m.a, a)
-    np.testing.assert_array_equal(m.b, b)
-    np.testing.assert_allclose(m.C, np.full(3, 1 / 3))
+            want = b[:, s, u] / b[:, s, u].sum()
+            np.testing.assert_allclose(dense_b.mean()[:, s, u], want, rtol=1e-14)
+            np.testing.assert_allclose(sparse_b.mean()[:, s, u], want, rtol=1e-13)
+    np.testing.assert_allclose(sparse_b.dense_counts(), b, rtol=1e-14)
+    np.testing.assert_allclose(m.dense_B(), b / b.sum(axis=0), rtol=1e-13)
 
 
-def test_from_counts_batched_means():
+def test_dirichlet_flat_prior_is_a_table_without_slots():
+    d = Dirichlet.flat((5, 5, 3), 1e-8, runs=4)
+    assert d.sparse and d.table.runs == 4 and d.table.nnz == 0 and d.batch_shape == (4,)
+    np.testing.assert_allclose(d.mean(), np.full((4, 5, 5, 3), 0.2))
+    dense = Dirichlet.flat((5, 5, 3), 1e-8, sparse=False)
+    assert dense.batch_shape == () and np.all(dense.counts == 1e-8)
+
+
+def test_dirichlet_batched_dense_means():
     rng = np.random.default_rng(6)
-    a = rng.random((2, 3, 4)) + 0.1
     b = rng.random((2, 4, 4, 3)) + 0.1
-    m = GenerativeModel.from_counts(a, b)
-    np.testing.assert_allclose(m.A[1], a[1] / a[1].sum(axis=0), rtol=1e-14)
-    np.testing.assert_allclose(m.B[0, :, 2, 1], b[0, :, 2, 1] / b[0, :, 2, 1].sum(), rtol=1e-14)
+    d = Dirichlet.from_counts(b, ndim=3)
+    assert d.batch_shape == (2,)
+    np.testing.assert_allclose(d.mean()[0, :, 2, 1], b[0, :, 2, 1] / b[0, :, 2, 1].sum(), rtol=1e-14)
+    assert GenerativeModel.create(FullyObserved(4), d).batch_size == 2
 
 
-def test_create_with_counts_of_the_right_shape():
-    A, B, *_ = random_model()
-    m = GenerativeModel.create(A, B, a=np.ones((3, 4)), b=np.ones((4, 4, 2)))
-    assert m.a.shape == (3, 4) and m.b.shape == (4, 4, 2)
+def test_sparse_slices_become_a_table_with_the_same_matrix():
+    A, B, *_ = random_model(S=6, U=3)
+    B = np.where(B > 0.2, B, 0.0)
+    B[0] += 1 - B.sum(axis=0)
+    m = GenerativeModel.create(sp.csr_array(A), [sp.csr_array(B[:, :, u]) for u in range(3)])
+    assert isinstance(m.B, ColumnTable) and m.B.nnz == np.count_nonzero(B)
+    np.testing.assert_allclose(m.dense_B(), B, rtol=1e-15)
+
+
+def test_fully_observed_needs_the_states_of_B():
+    _, B, *_ = random_model(S=4)
+    m = GenerativeModel.create(FullyObserved(4), B)
+    assert m.num_obs == 4 and isinstance(m.A, FullyObserved)
+    np.testing.assert_array_equal(m.dense_A(), np.eye(4))
+    with pytest.raises(ModelError, match="^B: has 4 states but A has 3"):
+        GenerativeModel.create(FullyObserved(3), B)
 
 
 # --------------------------------------------------------------------------------------------- bad input
@@ -204,16 +239,45 @@ def test_create_refuses_mismatched_sizes(which, size):
     _check_message(info.value, which)
 
 
-def test_create_refuses_counts_of_the_wrong_shape():
+def test_create_refuses_dirichlet_states_of_the_wrong_shape():
     A, B, *_ = random_model(O=3, S=4, U=2)
     with pytest.raises(ModelError) as info:
-        GenerativeModel.create(A, B, a=np.ones((4, 4)))
-    assert info.value.field == "a"
-    _check_message(info.value, "a")
+        GenerativeModel.create(Dirichlet.from_counts(np.ones((3, 5)), ndim=2), B)
+    assert info.value.field == "B"  # B's states differ from A's
+    _check_message(info.value, "B")
     with pytest.raises(ModelError) as info:
-        GenerativeModel.create(A, B, b=np.ones((4, 4, 3)))
-    assert info.value.field == "b"
-    _check_message(info.value, "b")
+        GenerativeModel.create(A, Dirichlet.from_counts(np.ones((4, 3, 2)), ndim=3))
+    assert info.value.field == "B"
+    _check_message(info.value, "B")
+
+
+def test_create_refuses_mismatched_batch_sizes():
+    A, B, *_ = random_model()
+    with pytest.raises(ModelError) as info:
+        GenerativeModel.create(np.stack([A, A]), np.stack([B, B, B]))
+    assert info.value.field == "batch"
+    _check_message(info.value, "batch")
+
+
+def test_create_names_B_given_as_pymdp_stores_it():
+    A, B, *_ = random_model(O=3, S=4, U=2)
+    with pytest.raises(ModelError, match=r"^B: .*\[U, S, S\]"):
+        GenerativeModel.create(A, np.moveaxis(B, -1, 0))
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [np.ones((2, 2)) * (1 + 0j), [[0.5, 0.5], [0.5, 0.5j]]],
+    ids=["complex-array", "complex-list"],
+)
+def test_create_refuses_complex_arrays(bad):
+    with pytest.raises(ModelError, match="complex"):
+        GenerativeModel.create(bad, np.ones((2, 2, 1)) / 2)
+
+
+def test_create_refuses_a_list_of_one_likelihood():
+    with pytest.raises(ModelError, match="pymdp"):
+        GenerativeModel.create([np.eye(2)], np.ones((2, 2, 1)) / 2)
 
 
 def test_create_refuses_non_numbers():
@@ -238,10 +302,8 @@ def test_create_refuses_non_numbers():
     ],
 )
 def test_from_counts_refuses_bad_counts(which, counts, needle):
-    good = {"a": np.ones((2, 2)), "b": np.ones((2, 2, 1))}
-    good[which] = counts
     with pytest.raises(ModelError) as info:
-        GenerativeModel.from_counts(**good)
+        Dirichlet.from_counts(counts, ndim=counts.ndim, field=which)
     assert info.value.field == which
     assert needle in str(info.value)
     _check_message(info.value, which)
@@ -254,21 +316,17 @@ def test_model_is_frozen():
         m.A = A  # type: ignore[misc]
 
 
-# --------------------------------------------------------------------------------------------- helpers
+# --------------------------------------------------------------------------------------------- checks
 
 
-def test_check_distribution_axis_counts_among_trailing_axes():
-    x = np.array([[[0.5, 0.5], [0.5, 0.5]]])  # [1, 2, 2], batch of one; columns and rows both sum to 1
-    check_distribution("X", x, axis=0, ndim=2)
-    y = np.array([[[0.2, 0.9], [0.8, 0.1]]])  # columns sum to 1, rows do not
-    check_distribution("Y", y, axis=0, ndim=2)
-    with pytest.raises(ModelError) as info:
-        check_distribution("Y", y, axis=1, ndim=2)
-    assert info.value.field == "Y"
+def test_distribution_check_uses_the_first_of_the_trailing_axes():
+    x = np.full((5, 2, 3), 0.5)  # batch 5, columns of 2 entries
+    checks.distribution("X", x, ndim=2)
+    y = np.full((2, 3), 1 / 3)
+    with pytest.raises(ModelError, match="columns must sum to 1"):
+        checks.distribution("Y", y, ndim=2)
 
 
-def test_check_counts_and_shapes():
-    with pytest.raises(ModelError):
-        check_counts("b", np.ones(3), ndim=3)
-    O, S, U = check_model_shapes(np.ones((3, 4)), np.ones((4, 4, 5)), np.ones(3))
-    assert (O, S, U) == (3, 4, 5)
+def test_counts_check_needs_enough_axes():
+    with pytest.raises(ModelError, match="3 axes"):
+        checks.counts("b", np.ones(3), ndim=3)

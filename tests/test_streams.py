@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dpefe.streams import UniformStreams, as_rows, sample_categorical, spawn_seeds
+from dpefe import ConfigError
+from dpefe._src.seeds import RunSeeds, UniformStreams, as_rows, sample_categorical
 
 
 def reference_sequence(seed, n):
@@ -53,7 +54,7 @@ def test_a_rows_sequence_is_the_same_whatever_the_batch():
 
 def test_every_row_of_a_batch_follows_its_own_seed():
     block = 5
-    seeds = spawn_seeds(7, 4)
+    seeds = np.random.SeedSequence(7).spawn(4)
     st = UniformStreams(seeds, block=block)
     draws = [st.draw() for _ in range(3)] + [st.draw(size=4) for _ in range(4)] + [st.draw(np.array([3, 1]))]
     per_row = [[] for _ in range(4)]
@@ -63,7 +64,7 @@ def test_every_row_of_a_batch_follows_its_own_seed():
     per_row[3].append(draws[-1][0])
     per_row[1].append(draws[-1][1])
     for r in range(4):
-        want = np.random.default_rng(spawn_seeds(7, 4)[r]).random(len(per_row[r]))
+        want = np.random.default_rng(np.random.SeedSequence(7).spawn(4)[r]).random(len(per_row[r]))
         np.testing.assert_array_equal(per_row[r], want)
 
 
@@ -118,12 +119,22 @@ def test_as_rows():
         as_rows(np.array([True, False]), 3)
 
 
-def test_spawn_seeds_are_distinct_and_reproducible():
-    a, b = spawn_seeds(5, 3), spawn_seeds(5, 3)
-    draws_a = [np.random.default_rng(s).random() for s in a]
-    draws_b = [np.random.default_rng(s).random() for s in b]
-    assert draws_a == draws_b
-    assert len(set(draws_a)) == 3
+def test_run_seed_children_are_the_spawned_children_and_independent():
+    run = RunSeeds(5)
+    env, agent = np.random.SeedSequence(5).spawn(2)
+    assert run.env.spawn_key == env.spawn_key == (0,) and run.agent.spawn_key == agent.spawn_key == (1,)
+    assert run.prior.spawn_key == (2,)
+    draws = [np.random.default_rng(s).random() for s in (run.env, run.agent, run.prior)]
+    assert draws[:2] == [np.random.default_rng(env).random(), np.random.default_rng(agent).random()]
+    assert len(set(draws)) == 3
+    assert RunSeeds(5).env_int == int(env.generate_state(1, dtype=np.uint32)[0])
+    nested = RunSeeds(run.agent)
+    assert nested.prior.spawn_key == (1, 2)
+
+
+def test_run_seeds_refuse_an_unknown_child():
+    with pytest.raises(ConfigError, match="seed child"):
+        RunSeeds(1).child("noise")
 
 
 # --------------------------------------------------------------------------------------------- sample_categorical

@@ -3,77 +3,155 @@
 The system of *On efficient computation in active inference* (Paul, Sajid, Da Costa, Razi, 2023): generative
 models, belief updating and Dirichlet learning; planning by DPEFE (expected free energy by backward induction),
 sophisticated inference and classical active inference; the AIF (T = 1) agent with learned preferences; Q-learning,
-Dyna-Q and random baselines; the paper's grid worlds.
+Dyna-Q and random baselines; the paper's grid worlds, and a runner that reproduces its simulations.
 
 Array convention: ``A[o, s]``, ``B[s', s, u]``, ``C[o]``, ``D[s]``, ``E[u]``, ``G[k, u, s]``, with optional leading
-batch axes for independent runs.
+batch axes for independent runs (``docs/conventions.md``).
+
+Every public name is here and in the table of ``docs/api.md``; everything under ``dpefe._src`` is private. The
+Gymnasium environments live in :mod:`dpefe.envs` (importing it imports gymnasium and registers their ids); they,
+and the experiment runner that steps them, load on first use, so ``import dpefe`` stays light.
 """
 
-from .agents import (
-    AGENTS,
-    Agent,
-    AIFT1Agent,
-    CAIFAgent,
-    DPEFEAgent,
-    DynaQAgent,
-    QLearningAgent,
-    RandomAgent,
-    SIAgent,
-)
-from .envs import GridTask, GridWorldEnv, GridWorldVectorEnv, Maze, load_maze, paper_task
-from .errors import ConfigError, InputError, IntractableError, ModelError
-from .inference import infer_states, predict_states
-from .learning import (
-    likelihood_count_update,
-    transition_count_update,
-    update_desirability,
-    z_learning_rate,
-)
-from .maths import dirichlet_mean, entropy, kl_divergence, log_stable, softmax
-from .model import GenerativeModel
-from .planning.classical import caif_efe
-from .planning.dp import dp_efe, efe_at_belief
-from .planning.one_step import one_step_efe_at_belief
-from .planning.sophisticated import si_efe
+from __future__ import annotations
 
-__version__ = "0.1.0"
+import importlib
+from typing import Any
+
+from ._src.agents import AGENTS
+from ._src.agents.active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Refresh
+from ._src.agents.aif import AIFConfig, AIFT1Agent, PreferenceMap
+from ._src.agents.baselines import DynaQAgent, DynaQConfig, QLearningAgent, QLearningConfig, RandomAgent, TieBreak
+from ._src.agents.dpefe import BeyondHorizon, DPEFEAgent, DPEFEConfig, Replan
+from ._src.agents.engines import Engine
+from ._src.agents.forward import CAIFAgent, CAIFConfig, SIAgent, SIConfig
+from ._src.agents.protocol import Agent, AgentConfig
+from ._src.envs.maze import MAZE_NAMES, Maze, load_maze
+from ._src.envs.rules import ACTION_NAMES, EAST, NORTH, SOUTH, WEST, GridTask, Noise, Variant, paper_task
+from ._src.errors import ConfigError, InputError, IntractableError, ModelError
+from ._src.inference import infer_states, predict_states
+from ._src.learning import update_desirability, z_learning_rate
+from ._src.maths import LOG_FLOOR, dirichlet_mean, entropy, kl_divergence, log_stable, softmax
+from ._src.model import Dirichlet, FullyObserved, GenerativeModel
+from ._src.planning.classical import PolicyEFE, caif_efe, first_action_marginal, policy_posterior
+from ._src.planning.dp import dp_efe, efe_at_belief
+from ._src.planning.one_step import one_step_efe
+from ._src.planning.sophisticated import SearchTree, si_efe, si_search
+from ._src.seeds import RunSeeds
+from ._src.version import __version__
+
+#: Public names that load a heavier module on first use: ``name -> (module, attribute)``.
+_LAZY: dict[str, tuple[str, str]] = {
+    "GridWorldEnv": ("dpefe.envs", "GridWorldEnv"),
+    "GridWorldVectorEnv": ("dpefe.envs", "GridWorldVectorEnv"),
+    "make_vector_env": ("dpefe.envs", "make_vector_env"),
+    "ENV_IDS": ("dpefe.envs", "ENV_IDS"),
+    "Preset": ("dpefe._src.experiments.agents", "Preset"),
+    "build_agent": ("dpefe._src.experiments.agents", "build_agent"),
+    "RunConfig": ("dpefe._src.experiments.config", "RunConfig"),
+    "run_experiment": ("dpefe._src.experiments.orchestration", "run_experiment"),
+    "run_seeds": ("dpefe._src.experiments.runner", "run_seeds"),
+    "run_batch": ("dpefe._src.experiments.runner", "run_batch"),
+    "RunResult": ("dpefe._src.experiments.runner", "RunResult"),
+    "ResultsStore": ("dpefe._src.experiments.store", "ResultsStore"),
+    "EpisodeRow": ("dpefe._src.experiments.store", "EpisodeRow"),
+    "AgentSummary": ("dpefe._src.experiments.summary", "AgentSummary"),
+    "summarise": ("dpefe._src.experiments.summary", "summarise"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        module, attribute = _LAZY[name]
+        value = getattr(importlib.import_module(module), attribute)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'dpefe' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
+    "ACTION_NAMES",
     "AGENTS",
+    "AIFConfig",
     "AIFT1Agent",
+    "ActiveInferenceAgent",
+    "ActiveInferenceConfig",
     "Agent",
+    "AgentConfig",
+    "AgentSummary",
+    "BeyondHorizon",
     "CAIFAgent",
+    "CAIFConfig",
     "ConfigError",
     "DPEFEAgent",
+    "DPEFEConfig",
+    "Dirichlet",
     "DynaQAgent",
+    "DynaQConfig",
+    "EAST",
+    "ENV_IDS",
+    "Engine",
+    "EpisodeRow",
+    "FullyObserved",
     "GenerativeModel",
     "GridTask",
     "GridWorldEnv",
     "GridWorldVectorEnv",
     "InputError",
     "IntractableError",
+    "LOG_FLOOR",
+    "MAZE_NAMES",
     "Maze",
     "ModelError",
+    "NORTH",
+    "Noise",
+    "PolicyEFE",
+    "PreferenceMap",
+    "Preset",
     "QLearningAgent",
+    "QLearningConfig",
     "RandomAgent",
+    "Refresh",
+    "Replan",
+    "ResultsStore",
+    "RunConfig",
+    "RunResult",
+    "RunSeeds",
     "SIAgent",
+    "SIConfig",
+    "SOUTH",
+    "SearchTree",
+    "TieBreak",
+    "Variant",
+    "WEST",
+    "__version__",
+    "build_agent",
     "caif_efe",
     "dirichlet_mean",
     "dp_efe",
     "efe_at_belief",
     "entropy",
+    "first_action_marginal",
     "infer_states",
     "kl_divergence",
-    "likelihood_count_update",
     "load_maze",
     "log_stable",
-    "one_step_efe_at_belief",
+    "make_vector_env",
+    "one_step_efe",
     "paper_task",
+    "policy_posterior",
     "predict_states",
+    "run_batch",
+    "run_experiment",
+    "run_seeds",
     "si_efe",
+    "si_search",
     "softmax",
-    "transition_count_update",
+    "summarise",
     "update_desirability",
     "z_learning_rate",
-    "__version__",
 ]

@@ -12,9 +12,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dpefe.agents.base import Agent
-from dpefe.envs import GridWorldVectorEnv
-from dpefe.envs.gridworld import GridTask
+from dpefe import Agent, GridWorldVectorEnv
+from dpefe._src.envs.rules import GridTask
+from dpefe._src.tables import ColumnTable
 
 
 class Recorder(Agent):
@@ -127,7 +127,15 @@ def row_state(agent: Agent) -> dict[str, object]:
     included, as a deep copy: ``{name: array [N, ...]}`` plus the generators' states."""
     n = agent.num_runs
     out: dict[str, object] = {}
-    for holder, prefix in ((agent, ""), (agent.random, "random.")):
+    holders = [(agent, ""), (agent.random, "random.")]
+    engine = getattr(agent, "engine", None)
+    if engine is not None:  # beliefs and counts live in the engine, counts in column tables
+        holders.append((engine, "engine."))
+        for key, table in vars(engine).items():
+            if isinstance(table, ColumnTable) and table.runs == n:  # compared densely: slots may grow
+                out[f"engine.{key}.counts"] = table.counts()
+                out[f"engine.{key}.mean"] = table.mean()
+    for holder, prefix in holders:
         for name, value in vars(holder).items():
             if name in SHARED:
                 continue
@@ -154,3 +162,20 @@ def assert_rows_equal(before: dict, after: dict, rows, *, changed_rows=None) -> 
             if name != "random.generators" and not np.array_equal(before[name][r], after[name][r])
         ]
         assert moved, f"nothing of row {r} changed, so the snapshot cannot tell"
+
+
+def learner(S, U, *, A=None, B=None, b=0.0, C=None, D=None, d=None, a=None, epsilon=1e-8, sparse=True):
+    """A model as Algorithm 1's agents start: ``A`` known (identity by default) or learned from counts ``a``;
+    ``B`` known, or learned from a flat prior of ``b + epsilon`` per entry; ``C``, ``D`` known or learned."""
+    from dpefe import Dirichlet, FullyObserved, GenerativeModel
+
+    if a is not None:
+        O = np.shape(a)[0] if np.ndim(a) else S
+        A = Dirichlet.from_counts(np.broadcast_to(np.asarray(a, dtype=float) + epsilon, (O, S)), ndim=2)
+    elif A is None:
+        A = FullyObserved(S)
+    if B is None:
+        B = Dirichlet.flat((S, S, U), float(b) + epsilon, sparse=sparse)
+    if d is not None:
+        D = Dirichlet.from_counts(np.broadcast_to(np.asarray(d, dtype=float) + epsilon, (S,)), ndim=1)
+    return GenerativeModel.create(A, B, C, D)

@@ -18,13 +18,11 @@ import numpy as np
 import pytest
 from scipy.special import xlogy
 
-from dpefe.agents import AIFT1Agent
-from dpefe.envs import paper_task
-from dpefe.errors import ConfigError
-from dpefe.experiments.agents import build_agent
-from dpefe.maths import softmax
+from dpefe import AIFT1Agent, ConfigError, paper_task
+from dpefe._src.experiments.agents import build_agent
+from dpefe._src.maths import softmax
 
-from .conftest import spy
+from .conftest import learner, spy
 
 E = 2.0  # a small e, so that eta changes visibly from step to step
 
@@ -68,7 +66,7 @@ def hand_desirability():
 
 @pytest.mark.parametrize("preference_map", ["softmax", "normalise"])
 def test_z_learning_on_a_hand_worked_sequence(preference_map):
-    agent = AIFT1Agent(3, 2, seeds=[0], e=E, preference_map=preference_map)
+    agent = AIFT1Agent(learner(3, 2), seeds=[0], e=E, preference_map=preference_map)
     np.testing.assert_array_equal(agent.c[0], np.ones(3))
     np.testing.assert_allclose(agent.C[0], np.full(3, 1 / 3))
     feed(agent, EPISODES)
@@ -81,7 +79,7 @@ def test_z_learning_on_a_hand_worked_sequence(preference_map):
 
 def test_z_learning_after_the_first_step_only():
     # The smallest case, step by step: after one transition only c(o_0) moved.
-    agent = AIFT1Agent(3, 2, seeds=[0], e=E)
+    agent = AIFT1Agent(learner(3, 2), seeds=[0], e=E)
     agent.reset(np.array([1]))
     agent.observe([0], [2], [3.0], [True], [False])
     c = np.ones(3)
@@ -91,8 +89,8 @@ def test_z_learning_after_the_first_step_only():
 
 
 def test_z_learning_rows_are_independent():
-    agent = AIFT1Agent(3, 2, seeds=[0, 1], e=E)
-    other = AIFT1Agent(3, 2, seeds=[0], e=E)
+    agent = AIFT1Agent(learner(3, 2), seeds=[0, 1], e=E)
+    other = AIFT1Agent(learner(3, 2), seeds=[0], e=E)
     agent.reset(np.array([0, 2]))
     other.reset(np.array([0]))
     for u, o, r, done in EPISODES[0][1]:
@@ -135,13 +133,14 @@ def test_reference_rule_on_a_hand_worked_sequence():
 
 def test_reference_settings():
     agent = AIFT1Agent.reference(50, 4, seeds=[0])
-    assert agent.e == 12000.0 and agent.alpha == 1.0
-    assert agent.initial_alpha == 1024.0 and agent.initial_alpha_steps == 100
-    assert agent.preference_map.value == "normalise" and agent.reference_rule
+    cfg = agent.config
+    assert cfg.e == 12000.0 and cfg.alpha == 1.0
+    assert cfg.initial_alpha == 1024.0 and cfg.initial_alpha_steps == 100
+    assert cfg.preference_map.value == "normalise" and cfg.reference_rule and cfg.learning_rate == 1e10
     np.testing.assert_allclose(agent.b, 1 / 50 + 1e-16)
     built = build_agent("aif-t1", paper_task("maze-11x11"), [0], preset="reference")
-    assert built.e == 12000.0 and built.reference_rule
-    assert build_agent("aif-t1", paper_task("maze-31x31"), [0], preset="reference").e == 80000.0
+    assert built.config.e == 12000.0 and built.config.reference_rule
+    assert build_agent("aif-t1", paper_task("maze-31x31"), [0], preset="reference").config.e == 80000.0
 
 
 def one_step_G(B, qs, C):
@@ -156,7 +155,7 @@ def test_initial_alpha_for_the_first_steps_of_each_episode_then_alpha():
     for s in range(3):
         B[(s + 1) % 3, s, 0] = 1.0
         B[s, s, 1] = 1.0
-    agent = spy(AIFT1Agent)(3, 2, seeds=[0], e=E, B=B, initial_alpha=8.0, initial_alpha_steps=2, alpha=0.5)
+    agent = spy(AIFT1Agent)(learner(3, 2, B=B), seeds=[0], e=E, initial_alpha=8.0, initial_alpha_steps=2, alpha=0.5)
     feed(agent, [(1, [(0, 2, 1.5, True)])])  # learn a preference for 2
     assert agent.c[0, 2] > agent.c[0, 0]
     for _ in range(2):  # two episodes: the initial precision comes back in each
@@ -175,8 +174,8 @@ def test_initial_alpha_for_the_first_steps_of_each_episode_then_alpha():
 
 def test_C_cannot_be_given():
     with pytest.raises(ConfigError) as info:
-        AIFT1Agent(3, 2, seeds=[0], C=np.full(3, 1 / 3))
+        AIFT1Agent(learner(3, 2, C=np.full(3, 1 / 3)), seeds=[0])
     assert info.value.field == "C"
     with pytest.raises(ConfigError) as info:
         build_agent("aif-t1", paper_task("maze-11x11"), [0], C=np.full(50, 1 / 50))
-    assert info.value.field == "C"
+    assert info.value.field == "C"  # not an option: the preference is part of the model

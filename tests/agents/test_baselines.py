@@ -6,10 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dpefe.agents import DynaQAgent, QLearningAgent, RandomAgent
-from dpefe.envs import GridWorldVectorEnv, paper_task
-from dpefe.experiments.agents import build_agent
-from dpefe.experiments.runner import run_batch, run_seeds
+from dpefe import DynaQAgent, GridWorldVectorEnv, QLearningAgent, RandomAgent, paper_task
+from dpefe._src.experiments.agents import build_agent
+from dpefe._src.experiments.runner import run_batch, run_seeds
 
 MAZE = paper_task("maze-11x11", max_steps=300)
 
@@ -54,8 +53,9 @@ def test_terminal_steps_do_not_bootstrap_truncated_ones_do(terminated, truncated
 
 def test_reference_preset_bootstraps_through_terminal_steps():
     agent = build_agent("q-learning", MAZE, [0], preset="reference")
-    assert agent.terminal_bootstrap and not agent.random_ties
-    assert (agent.epsilon, agent.step_size, agent.discount) == (0.1, 0.5, 1.0)
+    cfg = agent.config
+    assert cfg.terminal_bootstrap and cfg.tie_break.value == "first"
+    assert (cfg.epsilon, cfg.step_size, cfg.discount) == (0.1, 0.5, 1.0)
     agent.Q[0, 5] = [0.0, 3.0, 0.0, 0.0]
     agent.reset(np.array([4]))
     step(agent, 2, 5, 10.0, terminated=True)

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import shortest_path
 
-from dpefe.envs import GridWorldVectorEnv, paper_task
-from dpefe.experiments.agents import build_agent
-from dpefe.experiments.runner import run_seeds
+from dpefe import GridWorldVectorEnv, paper_task
+from dpefe._src.experiments.agents import build_agent
+from dpefe._src.experiments.runner import run_seeds
 
 pytestmark = pytest.mark.slow
 

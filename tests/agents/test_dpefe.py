@@ -6,14 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dpefe.agents import DPEFEAgent
-from dpefe.agents.dpefe import random_transition_prior
-from dpefe.envs import GridWorldVectorEnv, paper_task
-from dpefe.experiments.agents import build_agent
-from dpefe.experiments.runner import run_batch, run_seed_sequences
-from dpefe.maths import softmax
+from dpefe import DPEFEAgent, GridWorldVectorEnv, RunSeeds, paper_task
+from dpefe._src.agents.dpefe import random_transition_prior
+from dpefe._src.experiments.agents import build_agent
+from dpefe._src.experiments.runner import run_batch
+from dpefe._src.maths import log_stable, softmax
 
-from .conftest import Recorder, spy, step_loop
+from .conftest import Recorder, learner, spy, step_loop
 
 MAZE = paper_task("maze-11x11", max_steps=200)
 NOISY = paper_task("maze-11x11", stochastic=True, max_steps=200)
@@ -67,7 +66,7 @@ def test_with_identity_likelihood_the_posterior_is_on_the_observed_state():
 
 def test_identity_likelihood_overrides_a_surprising_transition():
     # Learned B says 0 -u0-> 1 for sure (one count); observing 2 instead still puts the belief on 2.
-    agent = DPEFEAgent(3, 2, seeds=[0], horizon=2)
+    agent = DPEFEAgent(learner(3, 2), seeds=[0], horizon=2)
     agent.reset(np.array([0]))
     agent.observe([0], [1], [0.0], [False], [False])
     agent.reset(np.array([0]))
@@ -93,7 +92,7 @@ STEPS = [(1, 1), (0, 1), (1, 2), (1, 2), (0, 0), (1, 1), (0, 1)]  # (action take
 
 @pytest.mark.parametrize("lr", [1.0, 0.5])
 def test_transition_counts_on_a_hand_made_sequence(lr):
-    agent = DPEFEAgent(3, 2, seeds=[0], horizon=2, learning_rate=lr)
+    agent = DPEFEAgent(learner(3, 2), seeds=[0], horizon=2, learning_rate=lr)
     agent.reset(np.array([0]))
     for action, obs in STEPS:
         agent.observe(np.array([action]), np.array([obs]), np.array([-0.1]), np.array([False]), np.array([False]))
@@ -106,7 +105,7 @@ def test_transition_counts_on_a_hand_made_sequence(lr):
 
 
 def test_counts_of_one_row_follow_its_own_actions_in_a_batch():
-    agent = DPEFEAgent(3, 2, seeds=[0, 1], horizon=2)
+    agent = DPEFEAgent(learner(3, 2), seeds=[0, 1], horizon=2)
     agent.reset(np.array([0, 2]))
     other = [(0, 2), (0, 2), (1, 0)]
     for (u0, o0), (u1, o1) in zip(STEPS[:3], other, strict=True):
@@ -116,7 +115,7 @@ def test_counts_of_one_row_follow_its_own_actions_in_a_batch():
 
 
 def test_refresh_step_updates_B_after_every_step():
-    agent = DPEFEAgent(3, 2, seeds=[0], horizon=2, refresh="step")
+    agent = DPEFEAgent(learner(3, 2), seeds=[0], horizon=2, refresh="step")
     agent.reset(np.array([0]))
     agent.observe([1], [2], [0.0], [False], [False])
     np.testing.assert_allclose(agent.B[0], agent.b[0] / agent.b[0].sum(axis=0), rtol=1e-12, atol=0)
@@ -124,7 +123,7 @@ def test_refresh_step_updates_B_after_every_step():
 
 
 def test_refresh_episode_keeps_B_until_the_episode_ends():
-    agent = DPEFEAgent(3, 2, seeds=[0], horizon=2, refresh="episode")
+    agent = DPEFEAgent(learner(3, 2), seeds=[0], horizon=2, refresh="episode")
     agent.reset(np.array([0]))
     flat = agent.B.copy()
     np.testing.assert_allclose(flat, 1 / 3)
@@ -141,33 +140,35 @@ def test_refresh_episode_keeps_B_until_the_episode_ends():
 
 
 def test_C_becomes_one_hot_on_the_first_terminal_step_with_a_positive_reward():
-    agent = DPEFEAgent(3, 2, seeds=[0, 1], horizon=2)
+    agent = DPEFEAgent(learner(3, 2), seeds=[0, 1], horizon=2)
     uniform = np.full(3, 1 / 3)
     agent.reset(np.array([0, 0]))
     # A positive reward on a non-terminal step, and a terminal step with a reward <= 0, teach nothing.
     agent.observe([0, 0], [1, 1], [5.0, 5.0], [False, False], [False, False])
     agent.observe([0, 0], [2, 2], [0.0, -1.0], [True, True], [False, False])
-    np.testing.assert_array_equal(agent.C, [uniform, uniform])
+    np.testing.assert_allclose(agent.C, [uniform, uniform], rtol=1e-15)
     # Only the row that reached the goal learns it.
     agent.reset(np.array([0, 0]))
     version = agent.model_version.copy()
     agent.observe([1, 1], [2, 1], [10.0, -1e-3], [True, False], [False, False])
-    np.testing.assert_array_equal(agent.C, [onehot(2, 3), uniform])
+    np.testing.assert_allclose(agent.C, [onehot(2, 3), uniform], rtol=0, atol=1e-15)  # log C floored at 1e-16
     assert agent.model_version[0] > version[0]
     # Reaching the same goal again changes nothing (the model version stays).
     agent.reset(np.array([0, 0]))
     version = agent.model_version.copy()
     agent.observe([1, 1], [2, 1], [10.0, -1e-3], [True, False], [False, False])
-    np.testing.assert_array_equal(agent.C[0], onehot(2, 3))
+    np.testing.assert_allclose(agent.C[0], onehot(2, 3), rtol=0, atol=1e-15)
     assert agent.model_version[0] == version[0]
 
 
 def test_a_known_C_is_never_learned():
     C = np.array([0.2, 0.3, 0.5])
-    agent = DPEFEAgent(3, 2, seeds=[0], horizon=2, C=C)
+    agent = DPEFEAgent(learner(3, 2, C=C), seeds=[0], horizon=2)
     agent.reset(np.array([0]))
+    log_C = agent.log_C.copy()
     agent.observe([1], [1], [10.0], [True], [False])
-    np.testing.assert_array_equal(agent.C[0], C)
+    np.testing.assert_array_equal(agent.log_C, log_C)
+    np.testing.assert_allclose(agent.C[0], C, rtol=1e-15)
 
 
 # ---------------------------------------------------------------------------- re-planning
@@ -176,7 +177,7 @@ def test_a_known_C_is_never_learned():
 @pytest.mark.parametrize("replan", ["receding", "model-change", "episode"])
 def test_a_known_model_is_planned_once_for_the_whole_run(replan):
     agent = DPEFEAgent(
-        S, U, seeds=[0, 1], B=MAZE.transition_matrix(), C=onehot(MAZE.goal, S), horizon=30, replan=replan
+        learner(S, U, B=MAZE.transition_matrix(), C=onehot(MAZE.goal, S)), seeds=[0, 1], horizon=30, replan=replan
     )
     results = run_batch(GridWorldVectorEnv(MAZE, 2), agent, seeds=[0, 1], env_seeds=[1, 2], episodes=4)
     steps = sum(e.steps for r in results for e in r.episodes)
@@ -190,11 +191,8 @@ def test_episode_replan_follows_decision_t_of_the_plan_at_step_t(beyond):
     T, alpha = 5, 3.0
     cls = spy(DPEFEAgent)
     agent = cls(
-        S,
-        U,
+        learner(S, U, B=MAZE.transition_matrix(), C=dense_preference()),
         seeds=[0, 1],
-        B=MAZE.transition_matrix(),
-        C=dense_preference(),
         horizon=T,
         alpha=alpha,
         replan="episode",
@@ -223,7 +221,11 @@ def test_receding_always_reads_the_first_decision():
     T, alpha = 5, 3.0
     cls = spy(DPEFEAgent)
     agent = cls(
-        S, U, seeds=[0], B=MAZE.transition_matrix(), C=dense_preference(), horizon=T, alpha=alpha, replan="receding"
+        learner(S, U, B=MAZE.transition_matrix(), C=dense_preference()),
+        seeds=[0],
+        horizon=T,
+        alpha=alpha,
+        replan="receding",
     )
     step_loop(agent, MAZE, steps=2 * T, env_seed=5)
     G = agent.plan()
@@ -239,7 +241,11 @@ def test_a_change_of_C_restarts_the_plan_under_model_change_but_not_under_episod
     for replan in ("model-change", "episode"):
         cls = spy(DPEFEAgent)
         agent = cls(
-            S, U, seeds=[0], B=MAZE.transition_matrix(), C=dense_preference(), horizon=T, alpha=alpha, replan=replan
+            learner(S, U, B=MAZE.transition_matrix(), C=dense_preference()),
+            seeds=[0],
+            horizon=T,
+            alpha=alpha,
+            replan=replan,
         )
         agent.reset(np.array([12]))
         for _ in range(2):
@@ -268,11 +274,8 @@ def test_beyond_horizon_random_is_uniform_after_T_steps():
     T, alpha = 4, 3.0
     cls = spy(DPEFEAgent)
     agent = cls(
-        S,
-        U,
+        learner(S, U, B=MAZE.transition_matrix(), C=dense_preference()),
         seeds=[0],
-        B=MAZE.transition_matrix(),
-        C=dense_preference(),
         horizon=T,
         alpha=alpha,
         replan="episode",
@@ -319,12 +322,13 @@ def test_plans_with_learned_B_are_bounded_by_first_visits_of_state_action_pairs(
 
 def test_reference_settings():
     agent = DPEFEAgent.reference(S, U, seeds=[0, 1], goal=MAZE.goal)
-    assert agent.alpha == 1024.0 and agent.horizon == 79 and agent.gamma == 1.0
-    assert agent.replan.value == "episode" and agent.beyond_horizon.value == "random"
-    assert agent.refresh.value == "step" and agent.learning_rate == 1.0
+    cfg = agent.config
+    assert cfg.alpha == 1024.0 and cfg.horizon == 79 and cfg.gamma == 1.0
+    assert cfg.replan.value == "episode" and cfg.beyond_horizon.value == "random"
+    assert cfg.refresh.value == "step" and cfg.learning_rate == 1.0
     logits = np.zeros(S)
     logits[MAZE.goal] = 100.0
-    np.testing.assert_allclose(agent.C, np.tile(softmax(logits), (2, 1)), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(agent.log_C, np.tile(log_stable(softmax(logits)), (2, 1)), rtol=1e-12, atol=0)
     assert not agent.learns_goal
     np.testing.assert_array_equal(agent.A, np.eye(S))
     # A random prior b: total count 1 in every column (s, u), not flat, and B is its mean.
@@ -344,8 +348,8 @@ def test_reference_priors_differ_between_seeds_but_not_between_batches():
     for i in range(4):
         for j in range(i):
             assert not np.allclose(batch.b[i], batch.b[j])
-    # The same with the runner's seeds (children of each run's seed).
-    ss = [run_seed_sequences(s)[1] for s in (1, 2, 3, 4)]
+    # The same with the runner's seeds (the prior child of each run's seed).
+    ss = [RunSeeds(s).prior for s in (1, 2, 3, 4)]
     np.testing.assert_array_equal(random_transition_prior(ss[2:3], S, U)[0], random_transition_prior(ss, S, U)[2])
     assert not np.allclose(random_transition_prior(ss[:1], S, U), random_transition_prior(ss[1:2], S, U))
 
@@ -353,7 +357,7 @@ def test_reference_priors_differ_between_seeds_but_not_between_batches():
 def test_small_moves_of_the_model_add_up_to_a_change():
     # Column B[:, 0, 0] starts at [1/2, 1/2] (flat prior 1) and after n visits of 0 -> 0 is [(1+n)/(2+n), ...]:
     # the moves are 1/6, 1/12, 1/20, ... each below the tolerance 0.2, but the first two add up to 1/4 > 0.2.
-    agent = DPEFEAgent(2, 1, seeds=[0], b=1.0, epsilon=1e-16, C=np.array([0.5, 0.5]), replan_tolerance=0.2)
+    agent = DPEFEAgent(learner(2, 1, b=1.0, epsilon=1e-16, C=np.array([0.5, 0.5])), seeds=[0], replan_tolerance=0.2)
     agent.reset(np.array([0]))
     versions = []
     for _ in range(4):

@@ -6,15 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dpefe.agents import AIFT1Agent, CAIFAgent, DPEFEAgent, SIAgent
-from dpefe.envs import paper_task
-from dpefe.errors import IntractableError
-from dpefe.experiments.agents import build_agent
-from dpefe.maths import log_stable, softmax
-from dpefe.planning.classical import caif_efe, first_action_marginal, policy_posterior
-from dpefe.planning.sophisticated import si_efe
+from dpefe import AIFT1Agent, CAIFAgent, DPEFEAgent, IntractableError, SIAgent, paper_task
+from dpefe._src.experiments.agents import build_agent
+from dpefe._src.maths import log_stable, softmax
+from dpefe._src.planning.classical import caif_efe, first_action_marginal, policy_posterior
+from dpefe._src.planning.sophisticated import si_efe
 
-from .conftest import spy, step_loop
+from .conftest import learner, spy, step_loop
 
 NOISY = paper_task("maze-11x11", stochastic=True, max_steps=30)
 MAZE = paper_task("maze-11x11", max_steps=30)
@@ -23,8 +21,8 @@ S, U = MAZE.num_states, MAZE.num_actions
 
 def model_of(agent, n):
     """Run ``n``'s current ``A [O, S]`` and ``B [S, S, U]``."""
-    A, B = agent.likelihood(np.array([n])), agent.transitions(np.array([n]))
-    return (A if A.ndim == 2 else A[0]), (B if B.ndim == 3 else B[0])
+    A, B = agent.A, agent.B
+    return (A if A.ndim == 2 else A[n]), (B if B.ndim == 3 else B[n])
 
 
 def expect_before_act(expected, planner):
@@ -46,7 +44,7 @@ def test_caif_acts_on_the_first_action_marginal_of_the_policy_posterior():
 
     expected: list[np.ndarray] = []
     observed: list[np.ndarray] = []
-    agent = spy(CAIFAgent)(S, U, seeds=[0, 1], num_obs=S, A=NOISY.likelihood(), horizon=T, gamma=gamma, alpha=alpha)
+    agent = spy(CAIFAgent)(learner(S, U, A=NOISY.likelihood()), seeds=[0, 1], horizon=T, gamma=gamma, alpha=alpha)
     step_loop(
         agent,
         NOISY,
@@ -71,7 +69,7 @@ def test_si_acts_on_the_tree_search_efe():
 
     expected: list[np.ndarray] = []
     observed: list[np.ndarray] = []
-    agent = spy(SIAgent)(S, U, seeds=[0, 1], num_obs=S, A=NOISY.likelihood(), horizon=T, gamma=gamma, alpha=alpha)
+    agent = spy(SIAgent)(learner(S, U, A=NOISY.likelihood()), seeds=[0, 1], horizon=T, gamma=gamma, alpha=alpha)
     step_loop(
         agent,
         NOISY,
@@ -87,19 +85,20 @@ def test_si_acts_on_the_tree_search_efe():
 def test_the_paper_preset_builds_the_same_forward_agents():
     caif = build_agent("caif", NOISY, [0])
     si = build_agent("si", NOISY, [0])
-    assert caif.horizon == 4 and si.horizon == 3
+    assert caif.config.horizon == 4 and si.config.horizon == 3
     np.testing.assert_array_equal(caif.A, NOISY.likelihood())
-    assert si.prune and si.action_threshold == 1 / 16 and si.observation_threshold == 1 / 16
+    cfg = si.config
+    assert cfg.prune and cfg.action_threshold == 1 / 16 and cfg.observation_threshold == 1 / 16
 
 
 @pytest.mark.parametrize("horizon", [20, 30])
 def test_caif_refuses_an_intractable_horizon_naming_the_policy_count(horizon):
     with pytest.raises(IntractableError) as info:
-        CAIFAgent(S, U, seeds=[0], horizon=horizon)
+        CAIFAgent(learner(S, U), seeds=[0], horizon=horizon)
     assert info.value.field == "horizon"
     assert f"{U**horizon:,}" in str(info.value)
     # force=True builds it (acting would still be the user's problem).
-    assert CAIFAgent(S, U, seeds=[0], horizon=horizon, force=True).horizon == horizon
+    assert CAIFAgent(learner(S, U), seeds=[0], horizon=horizon, force=True).config.horizon == horizon
 
 
 def test_caif_refuses_beyond_its_memory_limit():
@@ -115,7 +114,7 @@ def test_all_schemes_agree_at_horizon_one_for_a_point_belief():
     "algorithmically equivalent"); C is the one AIF learned on a walk to the goal. The normalising map keeps every
     entry of C well above the log floor, so AIF's exact ``log c`` and the others' ``log C`` agree up to a constant."""
     B, alpha = MAZE.transition_matrix(), 4.0
-    aif = spy(AIFT1Agent)(S, U, seeds=[0], B=B, e=5.0, alpha=alpha, preference_map="normalise")
+    aif = spy(AIFT1Agent)(learner(S, U, B=B), seeds=[0], e=5.0, alpha=alpha, preference_map="normalise")
     # Teach it with walks of two steps into the goal from every cell two moves away.
     goal = MAZE.goal
     for s1, u1 in zip(*np.nonzero(B[goal] > 0), strict=True):
@@ -127,9 +126,9 @@ def test_all_schemes_agree_at_horizon_one_for_a_point_belief():
     C = aif.C[0].copy()
     assert C.max() > 2 * C.min()  # a preference was learned
     others = [
-        spy(CAIFAgent)(S, U, seeds=[0], B=B, C=C, horizon=1, alpha=alpha),
-        spy(SIAgent)(S, U, seeds=[0], B=B, C=C, horizon=1, alpha=alpha),
-        spy(DPEFEAgent)(S, U, seeds=[0], B=B, C=C, horizon=1, alpha=alpha),
+        spy(CAIFAgent)(learner(S, U, B=B, C=C), seeds=[0], horizon=1, alpha=alpha),
+        spy(SIAgent)(learner(S, U, B=B, C=C), seeds=[0], horizon=1, alpha=alpha),
+        spy(DPEFEAgent)(learner(S, U, B=B, C=C), seeds=[0], horizon=1, alpha=alpha),
     ]
     spread = 0.0
     for s in range(S):

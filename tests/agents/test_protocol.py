@@ -9,13 +9,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dpefe.agents import AGENTS
-from dpefe.envs import GridWorldVectorEnv, paper_task
-from dpefe.errors import ConfigError
-from dpefe.experiments.agents import build_agent
-from dpefe.experiments.runner import run_seeds
+from dpefe import AGENTS, ConfigError, DPEFEAgent, GridWorldVectorEnv, RunSeeds, paper_task
+from dpefe._src.experiments.agents import build_agent
+from dpefe._src.experiments.runner import run_seeds
 
-from .conftest import Recorder, assert_rows_equal, row_state
+from .conftest import Recorder, assert_rows_equal, learner, row_state
 
 #: Short episodes keep the protocol tests fast; the rules are the paper's.
 MAX_STEPS = 40
@@ -109,18 +107,21 @@ def test_rows_not_named_are_untouched(name, variant, preset, named):
 
 
 @pytest.mark.parametrize(
-    "options",
+    ("prior", "options"),
     [
-        {"refresh": "episode", "replan": "model-change"},
-        {"a": 1.0, "replan": "episode", "beyond_horizon": "random", "horizon": 3},
-        {"d": 1.0, "learning_rate": 0.5},
+        ({}, {"refresh": "episode", "replan": "model-change"}),
+        ({"a": 1.0}, {"replan": "episode", "beyond_horizon": "random", "horizon": 3}),
+        ({"d": 1.0}, {"learning_rate": 0.5}),
+        ({}, {"refresh": "episode", "engine": "dense"}),
     ],
-    ids=["refresh-episode", "learned-A", "learned-D"],
+    ids=["refresh-episode", "learned-A", "learned-D", "dense-engine"],
 )
 @pytest.mark.parametrize("named", [[1], [0, 2]], ids=["row1", "rows02"])
-def test_rows_not_named_are_untouched_with_learned_A_D_and_episode_refresh(options, named):
+def test_rows_not_named_are_untouched_with_learned_A_D_and_episode_refresh(prior, options, named):
     task = TASKS["stochastic"]
-    check_rows_untouched(build_agent("dpefe", task, [20, 21, 22], **{"horizon": 10, **options}), task, named)
+    model = learner(task.num_states, task.num_actions, A=None if prior else task.likelihood(), **prior)
+    seeds = [RunSeeds(s).agent for s in (20, 21, 22)]
+    check_rows_untouched(DPEFEAgent(model, seeds=seeds, **{"horizon": 10, **options}), task, named)
 
 
 def check_rows_untouched(agent, task, named):
@@ -187,7 +188,8 @@ BAD = [
     ("si", {"action_threshold": 1.5}, "action_threshold"),
     ("random", {"horizon": 3}, "horizon"),
     ("q-learning", {"horizon": 3}, "horizon"),
-    ("q-learning", {"no_such_option": 1}, "options"),
+    ("q-learning", {"no_such_option": 1}, "no_such_option"),
+    ("dpefe", {"horizn": 3}, "horizn"),
 ]
 
 

@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from dpefe.envs import EAST, MAZE_NAMES, NORTH, SOUTH, WEST, GridTask, Maze, load_maze, paper_task
-from dpefe.envs.gridworld import sample_new_goals, sample_start_cells, start_observations, step_cells
-from dpefe.errors import ConfigError
+from dpefe import EAST, MAZE_NAMES, NORTH, SOUTH, WEST, ConfigError, GridTask, Maze, load_maze, paper_task
+from dpefe._src.envs.rules import sample_new_goals, sample_start_cells, start_observations, step_cells
 
 MAZE = load_maze("maze-11x11")
 VARIANTS = [(False, "paper"), (True, "paper"), (True, "reference")]

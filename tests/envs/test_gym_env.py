@@ -12,8 +12,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers import TimeLimit
 
 import dpefe.envs
-from dpefe.envs import ENV_IDS, NORTH, GridTask, GridWorldEnv, GridWorldVectorEnv, Maze, paper_task
-from dpefe.errors import ConfigError, InputError
+from dpefe import ENV_IDS, NORTH, ConfigError, GridTask, GridWorldEnv, GridWorldVectorEnv, InputError, Maze, paper_task
 
 TIMEOUTS = {"11x11": 10_000, "21x21": 20_000, "31x31": 40_000}
 

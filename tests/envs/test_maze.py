@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dpefe.envs import MAZE_NAMES, GridTask, Maze, load_maze
-from dpefe.errors import ConfigError
+from dpefe import MAZE_NAMES, ConfigError, GridTask, Maze, load_maze
 
 SMALL = """
 1 1 1 1

@@ -7,8 +7,7 @@ import pytest
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from dpefe.envs import EAST, WEST, GridTask, GridWorldVectorEnv, Maze, make_vector_env, paper_task
-from dpefe.errors import ConfigError, InputError
+from dpefe import EAST, WEST, ConfigError, GridTask, GridWorldVectorEnv, InputError, Maze, make_vector_env, paper_task
 
 CORRIDOR = Maze.from_text("0 0 0 0 0 0\n", name="corridor")
 

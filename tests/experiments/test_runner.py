@@ -1,12 +1,10 @@
 import numpy as np
 import pytest
 
-from dpefe.envs import GridWorldVectorEnv, paper_task
-from dpefe.errors import ConfigError
-from dpefe.experiments.agents import build_agent
-from dpefe.experiments.run import RunConfig, run_experiment, summarise
-from dpefe.experiments.runner import run_seeds
-from dpefe.experiments.store import ResultsStore
+from dpefe import ConfigError, GridWorldVectorEnv, RunConfig, paper_task, run_experiment, summarise
+from dpefe._src.experiments.agents import build_agent
+from dpefe._src.experiments.runner import run_seeds
+from dpefe._src.experiments.store import ResultsStore
 
 TASK = paper_task("maze-11x11", max_steps=300)
 

@@ -2,8 +2,8 @@ import sqlite3
 
 import pytest
 
-from dpefe.errors import ConfigError
-from dpefe.experiments.store import STORE_NAME, EpisodeRow, ResultsStore
+from dpefe import ConfigError
+from dpefe._src.experiments.store import STORE_NAME, EpisodeRow, ResultsStore
 
 
 def _rows(n):

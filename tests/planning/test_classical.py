@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from dpefe.errors import ConfigError, IntractableError, ModelError
-from dpefe.planning.classical import (
+from dpefe import ConfigError, IntractableError, ModelError
+from dpefe._src.planning.classical import (
     caif_efe,
     enumeration_bytes,
     first_action_marginal,

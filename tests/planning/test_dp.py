@@ -18,13 +18,10 @@ import pytest
 import scipy.sparse as sp
 from scipy.sparse.csgraph import shortest_path
 
-from dpefe.envs import paper_task
-from dpefe.errors import ConfigError, InputError, ModelError
-from dpefe.inference import predict_all_actions
-from dpefe.maths import LOG_FLOOR, log_stable
-from dpefe.planning import dp
-from dpefe.planning.dp import dp_efe, efe_at_belief, one_step_efe
-from dpefe.planning.one_step import one_step_efe_at_belief
+from dpefe import ConfigError, InputError, ModelError, dp_efe, efe_at_belief, one_step_efe, paper_task
+from dpefe._src.efe import column_efe
+from dpefe._src.maths import LOG_FLOOR, log_stable
+from dpefe._src.planning import dp
 
 FLOOR = 1e-16  # SPEC §2: "Logs use a floor (e.g. 1e-16)"
 LF = -math.log(FLOOR)  # the risk of an outcome that C gives probability 0
@@ -47,7 +44,7 @@ def test_the_default_bar_picks_the_structured_operator_on_a_learned_31x31_model(
     C = np.full(S, 1e-3)
     C[task.goal] = 1.0
     C /= C.sum()
-    assert dp._BackgroundPlusSparse(B, ()).sparse
+    assert dp._residual_share(B[None])[0] <= dp.SPARSE_SHARE
     np.testing.assert_allclose(
         dp_efe(np.eye(S), B, C, 20), dp_efe(np.eye(S), B, C, 20, exploit_structure=False), rtol=1e-12, atol=1e-9
     )
@@ -530,7 +527,7 @@ def test_last_decision_is_one_step_efe():
         A, B, C = random_pomdp(**MODELS[model])
         for ambiguity in (True, False):
             G = dp_efe(A, B, C, 4, gamma=1.0, ambiguity=ambiguity)
-            one = one_step_efe(A, B, log_stable(C), ambiguity=ambiguity)
+            one = column_efe(A, B, log_stable(C), ambiguity=ambiguity)
             np.testing.assert_allclose(G[3], one, rtol=1e-13, atol=1e-13)
             np.testing.assert_allclose(dp_efe(A, B, C, 1, ambiguity=ambiguity)[0], one, rtol=1e-13, atol=1e-13)
             assert not np.allclose(G[0], one)
@@ -746,10 +743,10 @@ def test_mismatched_batch_axes_are_refused_with_a_model_error():
     A, B, C = (np.stack(x) for x in zip(*models, strict=True))
     with pytest.raises(ModelError) as info:
         dp_efe(A[:2], B, C[0], 2)  # 2 likelihoods, 3 transition models
-    assert info.value.field in {"A", "B"}
+    assert info.value.field == "batch"
     with pytest.raises(ModelError) as info:
         dp_efe(A[0], B, C[:2], 2)  # 3 transition models, 2 preferences
-    assert info.value.field in {"B", "C"}
+    assert info.value.field == "batch"
 
 
 # --------------------------------------------------------------------------------------------- efe_at_belief
@@ -780,6 +777,11 @@ def test_efe_at_belief_int_and_per_row_steps_against_loop():
 # --------------------------------------------------------------------------------------------- one step at a belief
 
 
+def one_step(A, B, C, beliefs, ambiguity):
+    """``one_step_efe`` of every belief of ``beliefs [k, S]``: ``[k, U]``."""
+    return np.stack([one_step_efe(A, B, C, q, ambiguity=ambiguity) for q in beliefs])
+
+
 @pytest.mark.parametrize("model", list(MODELS))
 @pytest.mark.parametrize("ambiguity", [True, False])
 def test_one_step_efe_at_point_belief_equals_dp_first_decision(model, ambiguity):
@@ -787,7 +789,7 @@ def test_one_step_efe_at_point_belief_equals_dp_first_decision(model, ambiguity)
     S = B.shape[1]
     G = dp_efe(A, B, C, 1, ambiguity=ambiguity)
     point = np.eye(S)
-    got = one_step_efe_at_belief(A, predict_all_actions(B, point), log_stable(C), ambiguity=ambiguity)  # [S, U]
+    got = one_step(A, B, C, point, ambiguity)  # [S, U]
     np.testing.assert_allclose(got, efe_at_belief(G, point, 0), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(got.T, G[0], rtol=1e-12, atol=1e-12)
 
@@ -806,7 +808,7 @@ def test_dp_minus_one_step_at_spread_belief_is_the_mutual_information(model, amb
     qs = rng.dirichlet(np.ones(S), size=3)
     G = dp_efe(A, B, C, 1, ambiguity=ambiguity)
     dp_at_qs = efe_at_belief(G, qs, 0)  # [3, U]
-    one = one_step_efe_at_belief(A, predict_all_actions(B, qs), log_stable(C), ambiguity=ambiguity)
+    one = one_step(A, B, C, qs, ambiguity)
     for n in range(qs.shape[0]):
         for u in range(U):
             qo_bar = [sum(A[o, sn] * B[sn, s, u] * qs[n, s] for sn in range(S) for s in range(S)) for o in range(O)]

@@ -15,10 +15,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dpefe.maths import kl_divergence
-from dpefe.planning.classical import caif_efe
-from dpefe.planning.dp import dp_efe, efe_at_belief
-from dpefe.planning.sophisticated import si_efe
+from dpefe import dp_efe, efe_at_belief
+from dpefe._src.maths import kl_divergence
+from dpefe._src.planning.classical import caif_efe
+from dpefe._src.planning.sophisticated import si_efe
 
 
 def random_mdp(rng, S, U, *, zero_in_c=False):

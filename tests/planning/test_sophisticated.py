@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from dpefe.errors import ConfigError, IntractableError, ModelError
-from dpefe.planning.dp import dp_efe
-from dpefe.planning.sophisticated import si_efe, si_search
+from dpefe import ConfigError, IntractableError, ModelError, dp_efe
+from dpefe._src.planning.sophisticated import si_efe, si_search
 
 
 def recursive_reference(A, B, C, q, d, *, gamma, prune, a_thr, o_thr, root=True):

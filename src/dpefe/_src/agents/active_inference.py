@@ -1,0 +1,264 @@
+"""What every active-inference agent shares: perception, Dirichlet learning, preferences, action sampling.
+
+An :class:`ActiveInferenceAgent` is built from one :class:`~dpefe.GenerativeModel`, whose parts say what the agent
+knows and what it learns:
+
+=====  ===================================================  ====================================================
+part   known                                                learned
+=====  ===================================================  ====================================================
+``A``  an array, a sparse matrix or :class:`FullyObserved`  a :class:`Dirichlet` prior (dense engine)
+``B``  an array or sparse slices                            a :class:`Dirichlet` prior, e.g. ``Dirichlet.flat``
+``C``  ``C`` / ``log_C``                                    none given: uniform until the goal is first reached,
+                                                            then one-hot at the goal's observation (Algorithm 1)
+``D``  an array (default uniform)                           a :class:`Dirichlet`, updated with each first belief
+=====  ===================================================  ====================================================
+
+Each run gets its own copy of the learned parts. Per step (Algorithm 1): the prior ``B[:, :, u] @ qs`` and the
+observation give the posterior (eq:beliefspomdp); ``b[:, :, u] += lr * outer(qs_t, qs_{t-1})`` and
+``a += lr * outer(onehot(o_t), qs_t)`` (eq:learning, eq:liklihood), where ``u`` is the action taken. The means
+follow the counts after every step (``refresh="step"``, the default) or at the end of each episode
+(``refresh="episode"``, as Algorithm 1 writes it). The default departs from Algorithm 1 on purpose: an agent
+acting on a plan with means frozen until the episode ends bumps, in a deterministic maze, into the same unknown
+wall for the rest of the episode (a time-out), because nothing it sees changes its plan.
+
+The work is done by an engine (:mod:`dpefe._src.agents.engines`): compiled kernels on column tables (the sparse
+engine), or numpy on dense arrays. Subclasses supply :meth:`ActiveInferenceAgent._action_probabilities`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import ClassVar
+
+import numpy as np
+
+from .. import checks
+from ..checks import Choice
+from ..errors import ConfigError
+from ..maths import log_stable, onehot, softmax
+from ..model import Dirichlet, GenerativeModel
+from ..seeds import SeedLike
+from .engines import Engine, make_engine
+from .protocol import Agent, AgentConfig
+
+__all__ = ["ActiveInferenceAgent", "ActiveInferenceConfig", "Refresh", "Engine"]
+
+
+class Refresh(Choice):
+    """When the means ``A``, ``B`` follow the Dirichlet counts."""
+
+    #: At the end of each episode, as in Algorithm 1 (counts still grow every step).
+    EPISODE = "episode"
+    #: After every step.
+    STEP = "step"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ActiveInferenceConfig(AgentConfig):
+    """Settings shared by the active-inference agents.
+
+    Attributes:
+        learning_rate: scales every count update (default 1).
+        refresh: ``"step"`` (default) or ``"episode"`` (Algorithm 1); see the module docstring.
+        replan_tolerance: the model counts as changed (planners recompute) once the means have moved, summed over
+            refreshes since the last change, by more than this (default 1e-3; 0: any move). A change of ``C``
+            always counts.
+        belief_tolerance: belief entries at or below this are set to 0 (sparse engine) or left out of
+            predictions and count updates (dense engine), so a step costs ``O(support)`` not ``O(S)``; counts and
+            beliefs then differ from exact arithmetic by at most about ``S`` times this (default 1e-12; 0: exact).
+        alpha: action precision, ``P(u) = softmax(log E - alpha * G(u))`` (the paper's footnote to eq:actdist).
+        engine: ``"auto"`` (default: compiled kernels on sparse tables when the model allows it), ``"sparse"``
+            or ``"dense"`` (numpy on dense arrays, ``S * S * U`` numbers per run).
+    """
+
+    learning_rate: float = 1.0
+    refresh: Refresh = Refresh.STEP
+    replan_tolerance: float = 1e-3
+    belief_tolerance: float = 1e-12
+    alpha: float = 1.0
+    engine: Engine = Engine.AUTO
+
+    def __post_init__(self) -> None:
+        _set(self, "learning_rate", checks.positive("learning_rate", self.learning_rate))
+        _set(self, "refresh", checks.choice("refresh", self.refresh, Refresh))
+        _set(self, "replan_tolerance", checks.positive("replan_tolerance", self.replan_tolerance, allow_zero=True))
+        _set(self, "belief_tolerance", checks.probability("belief_tolerance", self.belief_tolerance, below_one=True))
+        _set(self, "alpha", checks.precision("alpha", self.alpha))
+        _set(self, "engine", checks.choice("engine", self.engine, Engine))
+
+
+def _set(config: object, name: str, value: object) -> None:
+    object.__setattr__(config, name, value)
+
+
+class ActiveInferenceAgent(Agent):
+    """Perception, learning and preferences for N runs; the planner is the subclass's.
+
+    Args:
+        model: the generative model (see the module docstring); a batch axis ``N`` gives each run its own prior.
+        seeds: one seed per run (``N = len(seeds)``).
+        config: the settings (the subclass's config class); ``**options`` replace its fields.
+    """
+
+    Config = ActiveInferenceConfig
+    #: The engine ``engine="auto"`` picks when the model allows the sparse one.
+    auto_engine: ClassVar[Engine] = Engine.SPARSE
+
+    def __init__(
+        self, model: GenerativeModel, *, seeds: Sequence[SeedLike], config: AgentConfig | None = None, **options
+    ) -> None:
+        if not isinstance(model, GenerativeModel):
+            raise ConfigError("model", f"expected a GenerativeModel, got {type(model).__name__}")
+        self.config = self.Config.build(config, options, owner=type(self).__name__)
+        super().__init__(model.num_obs, model.num_actions, seeds=seeds)
+        N, S = self.num_runs, model.num_states
+        if model.batch_shape not in ((), (N,)):
+            raise ConfigError("model", f"has batch axes {model.batch_shape}; expected none or ({N},), one per run")
+        self.num_states = S
+        self.prior = model
+        cfg = self.config
+        self.engine = make_engine(
+            model,
+            N,
+            cfg.engine,
+            refresh_each_step=cfg.refresh is Refresh.STEP,
+            lr=cfg.learning_rate,
+            tol=cfg.belief_tolerance,
+        )
+        self.learns_goal = model.log_C is None
+        log_C = np.full(self.num_obs, -np.log(self.num_obs)) if model.log_C is None else model.log_C
+        self.log_C = np.array(np.broadcast_to(log_C, (N, self.num_obs)), dtype=float)
+        self.d = None
+        if isinstance(model.D, Dirichlet):
+            self.d = np.array(np.broadcast_to(model.D.dense_counts(), (N, S)), dtype=float)
+        self.D = None if self.d is not None else np.broadcast_to(model.D, (N, S))
+        self.log_E = log_stable(model.E)
+        self.t = np.zeros(N, dtype=np.int64)  # steps taken in the current episode
+        self.total_steps = np.zeros(N, dtype=np.int64)
+        #: Bumped whenever a run's model (A, B or C) changes; planners cache on it.
+        self.model_version = np.zeros(N, dtype=np.int64)
+        self._drift = np.zeros(N)  # how far the means moved since model_version last changed
+
+    # ---------------------------------------------------------------- state
+
+    @property
+    def qs(self) -> np.ndarray:
+        """Beliefs ``[N, S]`` (read-only view)."""
+        return self.engine.qs
+
+    @property
+    def C(self) -> np.ndarray:
+        """Preferences ``[N, O]``, ``softmax(log C)``."""
+        return softmax(self.log_C, axis=-1)
+
+    @property
+    def A(self) -> np.ndarray:
+        """The likelihood the runs perceive with: ``[O, S]`` (known) or ``[N, O, S]`` (learned means)."""
+        return self.engine.A
+
+    @property
+    def B(self) -> np.ndarray:
+        """The transition means the runs perceive and plan with: ``[S, S, U]`` (known) or ``[N, S, S, U]``, dense
+        (the sparse engine forms them on request: ``S * S * U`` numbers per run)."""
+        return self.engine.B
+
+    @property
+    def a(self) -> np.ndarray | None:
+        """Dirichlet counts of ``A`` ``[N, O, S]``, or None when ``A`` is known."""
+        return self.engine.a
+
+    @property
+    def b(self) -> np.ndarray | None:
+        """Dirichlet counts of ``B`` ``[N, S, S, U]`` (dense), or None when ``B`` is known."""
+        return self.engine.b
+
+    def set_preferences(self, C: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """Give ``rows`` a new preference ``C [O]`` (e.g. when told where a moved goal is)."""
+        rows = self.rows(rows)
+        C_ = checks.distribution("C", C, ndim=1)
+        if C_.shape != (self.num_obs,):
+            raise ConfigError("C", f"expected shape [{self.num_obs}], got {C_.shape}")
+        self.log_C[rows] = log_stable(C_)
+        self.model_version[rows] += 1
+
+    def _note_change(self, rows: np.ndarray, change: np.ndarray) -> None:
+        """Add ``change`` (the largest move of a mean this refresh) to each row's drift since its model version
+        last changed; a row whose drift passes ``replan_tolerance`` gets a new version (its plans are stale)."""
+        self._drift[rows] += change
+        moved = rows[self._drift[rows] > self.config.replan_tolerance]
+        self.model_version[moved] += 1
+        self._drift[moved] = 0.0
+
+    # ---------------------------------------------------------------- protocol
+
+    def reset(self, observations: np.ndarray, rows: np.ndarray | None = None) -> None:
+        rows = self.rows(rows)
+        obs = self._indices("observations", observations, rows.size, self.num_obs)
+        D = self.D[rows] if self.d is None else self.d[rows] / self.d[rows].sum(axis=1, keepdims=True)
+        self.engine.reset(rows, obs, D)
+        if self.d is not None:
+            self.d[rows] += self.config.learning_rate * self.engine.qs[rows]
+        self.t[rows] = 0
+        self._start_episode(rows, obs)
+
+    def act(self, rows: np.ndarray | None = None) -> np.ndarray:
+        rows = self.rows(rows)
+        p = self._action_probabilities(rows)
+        actions = np.empty(rows.size, dtype=np.intp)
+        self.engine.sample(p, self.random.draw(rows), actions)
+        self._after_act(rows, actions)
+        return actions
+
+    def observe(self, actions, observations, rewards, terminated, truncated, rows=None) -> None:
+        rows = self.rows(rows)
+        k = rows.size
+        actions = self._indices("actions", actions, k, self.num_actions)
+        obs = self._indices("observations", observations, k, self.num_obs)
+        change = self.engine.observe(rows, actions, obs)
+        if change is not None:
+            self._note_change(rows, change)
+        self.t[rows] += 1
+        self.total_steps[rows] += 1
+        rewards = np.asarray(rewards, dtype=float).reshape(-1)
+        terminated = np.asarray(terminated, dtype=bool).reshape(-1)
+        self._learn_preferences(rows, obs, rewards, terminated)
+
+    def end_episode(self, rows: np.ndarray | None = None) -> None:
+        rows = self.rows(rows)
+        change = self.engine.end_episode(rows)
+        if change is not None:
+            self._note_change(rows, change)
+
+    # ---------------------------------------------------------------- hooks
+
+    def _learn_preferences(
+        self, rows: np.ndarray, obs: np.ndarray, rewards: np.ndarray, terminated: np.ndarray
+    ) -> None:
+        """Algorithm 1: on reaching the goal (a terminal step with a positive reward), ``C = onehot(o_goal)``."""
+        if not self.learns_goal:
+            return
+        reached = terminated & (rewards > 0)
+        if not np.any(reached):
+            return
+        r, o = rows[reached], obs[reached]
+        new = self.log_C[r, o] < 0.0
+        if np.any(new):
+            self.log_C[r[new]] = log_stable(onehot(o[new], self.num_obs))
+            self.model_version[r[new]] += 1
+
+    def _start_episode(self, rows: np.ndarray, obs: np.ndarray) -> None:
+        """Called by :meth:`reset` after the first belief of an episode is set."""
+
+    def _after_act(self, rows: np.ndarray, actions: np.ndarray) -> None:
+        """Called by :meth:`act` with the sampled actions."""
+
+    def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
+        """``[k, U]`` distribution over actions for ``rows``, from the current beliefs."""
+        raise NotImplementedError
+
+    def _softmax_actions(self, efe: np.ndarray, alpha: np.ndarray | None = None) -> np.ndarray:
+        """``softmax(log E - alpha * G)`` for ``G [k, U]`` (eq:actdist with the action precision ``alpha``, one
+        per row or the config's)."""
+        scale = self.config.alpha if alpha is None else alpha[:, None]
+        return softmax(self.log_E - scale * efe, axis=-1)

@@ -1,0 +1,203 @@
+"""The DPEFE agent (Algorithm 1).
+
+DPEFE plans with :func:`dpefe.dp_efe` (a table ``G[k, u, s]`` for every state) and acts with
+``P(u) = softmax(log E - alpha * sum_s qs[s] G[k, u, s])`` (eq:action_sampling). Because the table is a pure function
+of the model (``A``, ``B``, ``C``), it is recomputed only when the model changed; the re-planning policy decides
+which decision index ``k`` the agent reads:
+
+- ``replan="episode"`` (default): one plan per episode, made on the model as it is when the episode starts and
+  followed step by step (``k`` = steps into the episode), as Algorithm 1 and the published code do;
+- ``replan="model-change"``: a plan starts at each episode and whenever the model changed, and is followed
+  (``k`` = steps since it started) until the next change;
+- ``replan="receding"``: every step is the first decision of a horizon-``T`` plan made on the current model
+  (``k = 0``; the table is recomputed whenever the model changed).
+
+When a followed plan runs out (``k == T``), ``beyond_horizon="replan"`` (default) starts a new one on the model as
+it is then and ``beyond_horizon="random"`` takes uniformly random actions until the episode ends (the published
+code). A model "changed" when one of its means moved, in total since the last plan, by more than the agent's
+``replan_tolerance``, or when ``C`` changed. ``docs/agents.md`` gives the measured effect of each policy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from .. import checks
+from ..checks import Choice
+from ..maths import softmax
+from ..model import Dirichlet, FullyObserved, GenerativeModel
+from ..seeds import RunSeeds, SeedLike
+from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Refresh, _set
+
+__all__ = ["DPEFEAgent", "DPEFEConfig", "Replan", "BeyondHorizon", "random_transition_prior"]
+
+
+class Replan(Choice):
+    """Which decision of the current plan the DPEFE agent reads, and when a new plan starts."""
+
+    RECEDING = "receding"
+    MODEL_CHANGE = "model-change"
+    EPISODE = "episode"
+
+
+class BeyondHorizon(Choice):
+    """What a DPEFE agent following a plan does once it has taken all ``T`` planned decisions."""
+
+    REPLAN = "replan"
+    RANDOM = "random"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class DPEFEConfig(ActiveInferenceConfig):
+    """Settings of :class:`DPEFEAgent` (besides those of :class:`ActiveInferenceConfig`).
+
+    Attributes:
+        horizon: ``T``, decisions planned (default 80, the paper's).
+        gamma: precision of the action distribution inside the plan (default 1).
+        ambiguity: include the expected-ambiguity term (default True).
+        replan: ``"episode"`` (default), ``"model-change"`` or ``"receding"`` (see the module docstring).
+        beyond_horizon: ``"replan"`` (default) or ``"random"``.
+    """
+
+    horizon: int = 80
+    gamma: float = 1.0
+    ambiguity: bool = True
+    replan: Replan = Replan.EPISODE
+    beyond_horizon: BeyondHorizon = BeyondHorizon.REPLAN
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _set(self, "horizon", checks.horizon(self.horizon))
+        _set(self, "gamma", checks.precision("gamma", self.gamma))
+        _set(self, "ambiguity", checks.flag("ambiguity", self.ambiguity))
+        _set(self, "replan", checks.choice("replan", self.replan, Replan))
+        _set(self, "beyond_horizon", checks.choice("beyond_horizon", self.beyond_horizon, BeyondHorizon))
+
+
+def random_transition_prior(prior_seeds: Sequence[SeedLike], num_states: int, num_actions: int) -> np.ndarray:
+    """Random Dirichlet counts ``[N, S, S, U]``, each column normalised to total 1 (the published DPEFE prior),
+    run ``n``'s drawn from ``prior_seeds[n]`` alone, so it does not depend on the batch."""
+    out = np.empty((len(prior_seeds), num_states, num_states, num_actions))
+    for n, seed in enumerate(prior_seeds):
+        counts = np.random.default_rng(seed).random((num_states, num_states, num_actions))
+        out[n] = counts / counts.sum(axis=0, keepdims=True)
+    return out
+
+
+class DPEFEAgent(ActiveInferenceAgent):
+    """Active inference with expected free energy by dynamic programming (Algorithm 1).
+
+    Args:
+        model: the generative model; its learned parts are priors (see :class:`ActiveInferenceAgent`).
+        seeds: one seed per run.
+        config: a :class:`DPEFEConfig`; ``**options`` replace its fields (``horizon=40``, ...).
+    """
+
+    name = "dpefe"
+    summary = "DPEFE: expected free energy by backward induction over a horizon (default T = 80), learned B"
+    Config = DPEFEConfig
+    config: DPEFEConfig
+
+    def __init__(
+        self, model: GenerativeModel, *, seeds: Sequence[SeedLike], config: DPEFEConfig | None = None, **options
+    ) -> None:
+        super().__init__(model, seeds=seeds, config=config, **options)
+        N, T = self.num_runs, self.config.horizon
+        self._G: np.ndarray | None = None  # [N, T, U, S], allocated at the first plan
+        self._plan_version = np.full(N, -1, dtype=np.int64)  # model_version the table was computed on
+        self._clock = np.zeros(N, dtype=np.int64)  # decisions taken since the followed plan started
+        self._episode_start = np.ones(N, dtype=bool)
+        #: Number of times each run's table was computed (for tests and benchmarks).
+        self.plans_computed = np.zeros(N, dtype=np.int64)
+        self._T = T
+
+    @classmethod
+    def reference(
+        cls, num_states: int, num_actions: int, *, seeds: Sequence[SeedLike], goal: int, prior_seeds=None, **options
+    ) -> DPEFEAgent:
+        """The published code's DPEFE agent.
+
+        ``A = I``; a random prior ``B`` (columns normalised, total count 1 per ``(s, u)``, drawn from
+        ``prior_seeds``, by default the ``prior`` child of each seed, :class:`~dpefe.RunSeeds`) learned with rate 1
+        and refreshed every step;
+        ``C = softmax(100 * onehot(goal))``, known from the start; ``gamma = 1``; ``alpha = 1024``; one plan per
+        episode of 79 decisions (the published ``N = 80`` counts time points), then uniformly random actions.
+        """
+        S = checks.whole_number("num_states", num_states, low=1)
+        goal = checks.whole_number("goal", goal, high=S - 1)
+        seeds = checks.seed_list(seeds)
+        if prior_seeds is None:
+            prior_seeds = [RunSeeds(s).prior for s in seeds]
+        prior = random_transition_prior(checks.seed_list(prior_seeds), S, num_actions)
+        logits = np.zeros(S)
+        logits[goal] = 100.0
+        model = GenerativeModel.create(
+            FullyObserved(S), Dirichlet.from_counts(prior + 1e-16, ndim=3, field="b"), softmax(logits)
+        )
+        settings: dict[str, object] = dict(
+            learning_rate=1.0,
+            refresh=Refresh.STEP,
+            alpha=1024.0,
+            gamma=1.0,
+            horizon=79,
+            replan=Replan.EPISODE,
+            beyond_horizon=BeyondHorizon.RANDOM,
+        )
+        settings.update(options)
+        return cls(model, seeds=seeds, **settings)
+
+    # ---------------------------------------------------------------- planning
+
+    def plan(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """The current tables ``G [k, T, U, S]`` of ``rows``, recomputed where the model changed since."""
+        rows = self.rows(rows)
+        self._refresh_plans(rows)
+        return self._G[rows]
+
+    def _refresh_plans(self, rows: np.ndarray) -> None:
+        if self._G is None:
+            self._G = np.zeros((self.num_runs, self._T, self.num_actions, self.num_states))
+        stale = rows[self._plan_version[rows] != self.model_version[rows]]
+        if stale.size:
+            cfg = self.config
+            self.engine.planner.plan(stale, self.log_C[stale], self._T, cfg.gamma, cfg.ambiguity, self._G)
+            self._plan_version[stale] = self.model_version[stale]
+            self.plans_computed[stale] += 1
+
+    def _start_episode(self, rows: np.ndarray, obs: np.ndarray) -> None:
+        self._episode_start[rows] = True
+
+    def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
+        T, cfg = self._T, self.config
+        clock = self._clock[rows]
+        exhausted = clock >= T
+        follow_on = exhausted & (cfg.beyond_horizon is BeyondHorizon.REPLAN)
+        if cfg.replan is Replan.RECEDING:
+            restart = np.ones(rows.size, dtype=bool)
+        elif cfg.replan is Replan.MODEL_CHANGE:
+            changed = self._plan_version[rows] != self.model_version[rows]
+            restart = self._episode_start[rows] | changed | follow_on
+        else:
+            restart = self._episode_start[rows] | follow_on
+        clock[restart] = 0
+        self._clock[rows] = clock
+        self._episode_start[rows] = False
+
+        # Under "episode", a table is only recomputed when a plan starts, never within it.
+        self._refresh_plans(rows if cfg.replan is not Replan.EPISODE else rows[restart])
+        efe = self.engine.plan_efe(rows, self._G, np.minimum(clock, T - 1))
+        p = self._softmax_actions(efe)
+        p[clock >= T] = 1.0 / self.num_actions
+        return p
+
+    def _after_act(self, rows: np.ndarray, actions: np.ndarray) -> None:
+        self._clock[rows] += 1
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the arrays the agent holds (engine, plans, per-run state)."""
+        G = 0 if self._G is None else self._G.nbytes
+        return self.engine.nbytes + G + self.log_C.nbytes

@@ -1,0 +1,301 @@
+"""Engines: where an active-inference agent's beliefs and counts live, and the steps that change them.
+
+Both engines hold N runs and do the same maths (perception eq:prior and eq:beliefspomdp, learning eq:learning and
+eq:liklihood, the one-step expected free energy, the value of a DPEFE plan under a belief); the tests check that
+they agree.
+
+- :class:`SparseEngine`: transitions as column tables (a Dirichlet state is a flat background plus the counted
+  entries), beliefs as their support, compiled kernels (:mod:`dpefe._src.kernels.beliefs`). A step costs
+  ``O(support * slots)``; memory is ``O(N S U W)``. It needs a likelihood shared by every run (known ``A``).
+- :class:`DenseEngine`: numpy on dense arrays (``S * S * U`` numbers per run when ``B`` is learned); it also
+  learns ``A`` and takes dense, per-run Dirichlet priors (the published DPEFE's random prior).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..checks import Choice
+from ..errors import ConfigError
+from ..inference import infer_states, predict_all_actions, predict_states, support_groups
+from ..learning import add_likelihood_counts, add_transition_counts
+from ..maths import dirichlet_mean, entropy
+from ..model import Dirichlet, FullyObserved, GenerativeModel
+from ..planning.dp import TablePlanner, _DensePlanner
+from ..planning.inputs import shared_likelihood
+from ..tables import ColumnTable
+
+__all__ = ["Engine", "SparseEngine", "DenseEngine", "make_engine"]
+
+
+class Engine(Choice):
+    """Which engine an active-inference agent runs on."""
+
+    #: The sparse engine when the model allows it (a known likelihood), else the dense one.
+    AUTO = "auto"
+    SPARSE = "sparse"
+    DENSE = "dense"
+
+
+def make_engine(
+    model: GenerativeModel,
+    runs: int,
+    engine: Engine,
+    *,
+    refresh_each_step: bool,
+    lr: float,
+    tol: float,
+    auto: Engine = Engine.SPARSE,
+) -> SparseEngine | DenseEngine:
+    """The engine for ``runs`` runs of ``model`` (means refreshed after every step or at the end of episodes);
+    ``engine="auto"`` takes ``auto`` when the model allows it."""
+    sparse_ok = shared_likelihood(model.A, model.num_states) is not None
+    if engine is Engine.SPARSE and not sparse_ok:
+        raise ConfigError("engine", "the sparse engine needs a likelihood A known and shared by every run")
+    automatic = engine is Engine.AUTO and auto is Engine.SPARSE and sparse_ok and _sparse_prior(model.B)
+    use_sparse = engine is Engine.SPARSE or automatic
+    cls = SparseEngine if use_sparse else DenseEngine
+    return cls(model, runs, refresh_each_step=refresh_each_step, lr=lr, tol=tol)
+
+
+def _sparse_prior(B: object) -> bool:
+    """A ``B`` the sparse engine holds well: known, or a Dirichlet stored as a table."""
+    return not isinstance(B, Dirichlet) or B.sparse
+
+
+def _per_run_table(table: ColumnTable, runs: int) -> ColumnTable:
+    """``runs`` copies of a one-matrix table, or a copy of a table with one matrix per run."""
+    if table.runs == runs:
+        return table.copy()
+    if table.runs != 1:
+        raise ConfigError("B", f"the prior has {table.runs} runs but the agent {runs}")
+    return table.select(np.zeros(runs, dtype=np.intp))
+
+
+def _csr_rows(A: object, num_states: int) -> tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    if isinstance(A, FullyObserved):
+        empty = np.zeros(1, dtype=np.int64)
+        return 0, (empty, empty, np.zeros(1))
+    csr = sp.csr_array(A)
+    csr.sum_duplicates()
+    return 1, (csr.indptr.astype(np.int64), csr.indices.astype(np.int64), csr.data.astype(float))
+
+
+class SparseEngine:
+    """Beliefs as supports and transitions as column tables, stepped by compiled kernels (module docstring)."""
+
+    def __init__(self, model: GenerativeModel, runs: int, *, refresh_each_step: bool, lr: float, tol: float):
+        from ..kernels import beliefs, streams
+
+        self._k = beliefs
+        self.sample = streams.sample_rows
+        S = model.num_states
+        self.lr, self.tol = float(lr), float(tol)
+        self.likelihood = shared_likelihood(model.A, S)
+        self.a_kind, self.a_rows = _csr_rows(model.A, S)
+        self.counts = self._counts(model.B, runs)
+        if self.counts is None:
+            B = model.B
+            self.model = B if isinstance(B, ColumnTable) else ColumnTable.from_dense(_runs_first(B), background=True)
+        else:
+            self.model = self.counts if refresh_each_step else self.counts.copy()
+        self.refresh_each_step = refresh_each_step
+        self.qs = np.zeros((runs, S))
+        self.supp = np.zeros((runs, S), dtype=np.int32)
+        self.nsupp = np.zeros(runs, dtype=np.int32)
+        self.bg = np.zeros(runs)
+        self.planner = TablePlanner(self.model, self.likelihood)
+
+    @staticmethod
+    def _counts(B: object, runs: int) -> ColumnTable | None:
+        if not isinstance(B, Dirichlet):
+            return None
+        prior = B if B.sparse else Dirichlet.from_counts(B.counts, ndim=3, sparse=True)
+        return _per_run_table(prior.table, runs)
+
+    @property
+    def belief(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return (self.qs, self.supp, self.nsupp, self.bg)
+
+    @staticmethod
+    def _arrays(t: ColumnTable) -> tuple[np.ndarray, ...]:
+        return (t.base, t.total, t.fill, t.idx, t.val)
+
+    def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
+        self._k.reset(rows, obs, np.ascontiguousarray(prior), self.a_kind, self.a_rows, self.tol, self.belief)
+
+    def observe(self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray) -> np.ndarray | None:
+        """Perceive and learn; the largest change of each row's means (None when they did not move)."""
+        learn = self.counts is not None
+        counts = self.counts if learn else self.model
+        change = np.zeros(rows.size)
+        start = 0
+        while True:
+            status, width = self._k.observe(
+                rows, actions, obs, self.belief, self._arrays(self.model), learn, self._arrays(counts),
+                self.lr, self.a_kind, self.a_rows, self.tol, start, change,
+            )  # fmt: skip
+            if status < 0:
+                return change if learn and self.refresh_each_step else None
+            counts.grow(max(width, 2 * counts.width))
+            start = status
+
+    def end_episode(self, rows: np.ndarray) -> np.ndarray | None:
+        if self.counts is None or self.refresh_each_step:
+            return None
+        change = self._k.table_change(self._arrays(self.counts), self._arrays(self.model), rows, self.model.num_rows)
+        self.model.assign(rows, self.counts.select(rows))
+        return change
+
+    def one_step_efe(self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool) -> np.ndarray:
+        """``G [k, U]``: risk plus ambiguity of each action's predicted belief; ``log_c [N, O]`` (every run)."""
+        out = np.empty((rows.size, self.model.cols[1]))
+        lik = self.likelihood
+        lc = np.ascontiguousarray(log_c, dtype=float)
+        self._k.one_step_efe(rows, self.belief, self._arrays(self.model), lc, lik.kind, lik.csc, lik.h, ambiguity, out)
+        return out
+
+    def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        out = np.empty((rows.size, G.shape[2]))
+        self._k.plan_efe(rows, self.belief, G, steps.astype(np.int64, copy=False), out)
+        return out
+
+    def dense_model(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(A [O, S], B [S, S, U])`` of run ``n`` as dense arrays (for the forward planners)."""
+        t = self.model.select(np.array([0 if self.model.runs == 1 else n]))
+        return self.A, t.mean()[0]
+
+    @property
+    def A(self) -> np.ndarray:
+        """The likelihood ``[O, S]`` as a dense array."""
+        return _dense_likelihood(self.a_kind, self.a_rows, self.model.num_rows)
+
+    @property
+    def B(self) -> np.ndarray:
+        """The means the runs perceive and plan with, dense: ``[S, S, U]`` (known, shared) or ``[N, S, S, U]``."""
+        M = self.model.mean()
+        return M[0] if self.counts is None and self.model.runs == 1 else M
+
+    @property
+    def a(self) -> None:
+        return None
+
+    @property
+    def b(self) -> np.ndarray | None:
+        """The Dirichlet counts of ``B`` as a dense array ``[N, S, S, U]`` (None when ``B`` is known)."""
+        return None if self.counts is None else self.counts.counts()
+
+    @property
+    def nbytes(self) -> int:
+        tables = {id(t): t.nbytes for t in (self.model, self.counts) if t is not None}
+        return sum(tables.values()) + sum(a.nbytes for a in self.belief)
+
+
+def _runs_first(B: np.ndarray) -> np.ndarray:
+    return B[None] if B.ndim == 3 else B
+
+
+def _dense_likelihood(a_kind, a_rows, S) -> np.ndarray:
+    if a_kind == 0:
+        return np.eye(S)
+    indptr, indices, data = a_rows
+    return sp.csr_array((data, indices, indptr), shape=(indptr.size - 1, S)).toarray()
+
+
+class DenseEngine:
+    """Beliefs and means as dense arrays, stepped with numpy (module docstring)."""
+
+    def __init__(self, model: GenerativeModel, runs: int, *, refresh_each_step: bool, lr: float, tol: float):
+        from ..kernels import streams
+
+        self.sample = streams.sample_rows
+        self.lr, self.tol = float(lr), float(tol)
+        self.refresh_each_step = refresh_each_step
+        O, S, U = model.num_obs, model.num_states, model.num_actions
+        self.a = self._counts(model.A, runs, (O, S))
+        self.A = dirichlet_mean(self.a, axis=-2) if self.a is not None else model.dense_A()
+        self.b = self._counts(model.B, runs, (S, S, U))
+        self.B = dirichlet_mean(self.b, axis=-3) if self.b is not None else model.dense_B()
+        self.qs = np.zeros((runs, S))
+        B_runs = self.B if self.B.ndim == 4 else np.broadcast_to(self.B, (runs, *self.B.shape))
+        self.planner = _DensePlanner(None if isinstance(model.A, FullyObserved) else self.A, B_runs)
+
+    @staticmethod
+    def _counts(part: object, runs: int, shape: tuple[int, ...]) -> np.ndarray | None:
+        if not isinstance(part, Dirichlet):
+            return None
+        return np.array(np.broadcast_to(part.dense_counts(), (runs, *shape)), dtype=float)
+
+    def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
+        qs = infer_states(prior, self.A, obs, models=rows if self.A.ndim == 3 else None)
+        if self.a is not None:
+            add_likelihood_counts(self.a, rows, obs, qs, lr=self.lr)
+        self.qs[rows] = qs
+
+    def observe(self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray) -> np.ndarray | None:
+        qs_prev = self.qs[rows]
+        prior = predict_states(self.B, qs_prev, actions, models=rows, tol=self.tol)
+        qs = infer_states(prior, self.A, obs, models=rows if self.A.ndim == 3 else None)
+        if self.b is not None:
+            add_transition_counts(self.b, rows, qs_prev, qs, actions, lr=self.lr, tol=self.tol)
+        if self.a is not None:
+            add_likelihood_counts(self.a, rows, obs, qs, lr=self.lr)
+        self.qs[rows] = qs
+        if self.refresh_each_step and (self.a is not None or self.b is not None):
+            return self._refresh_columns(rows, qs_prev, qs, actions)
+        return None
+
+    def _refresh_columns(self, rows, qs_prev, qs, actions) -> np.ndarray:
+        """Recompute the columns one step's counts touched: ``B[:, s, u]`` for ``s`` in the support of ``qs_prev``
+        and ``A[:, s]`` for ``s`` in the support of ``qs``; the largest change of each row's means."""
+        change = np.zeros(rows.size)
+        if self.b is not None:
+            for part, (cols,) in support_groups([qs_prev], self.tol):
+                r, u = rows[part, None], actions[part, None]
+                new = dirichlet_mean(self.b[r, :, cols, u], axis=-1)  # [k, K, S']
+                change[part] = np.abs(new - self.B[r, :, cols, u]).max(axis=(1, 2))
+                self.B[r, :, cols, u] = new
+        if self.a is not None:
+            for part, (cols,) in support_groups([qs], self.tol):
+                r = rows[part, None]
+                new = dirichlet_mean(self.a[r, :, cols], axis=-1)  # [k, K, O]
+                change[part] = np.maximum(change[part], np.abs(new - self.A[r, :, cols]).max(axis=(1, 2)))
+                self.A[r, :, cols] = new
+        return change
+
+    def end_episode(self, rows: np.ndarray) -> np.ndarray | None:
+        if self.refresh_each_step or (self.a is None and self.b is None):
+            return None
+        change = np.zeros(rows.size)
+        if self.b is not None:
+            new = dirichlet_mean(self.b[rows], axis=-3)
+            change = np.maximum(change, np.abs(new - self.B[rows]).max(axis=(1, 2, 3)))
+            self.B[rows] = new
+        if self.a is not None:
+            new = dirichlet_mean(self.a[rows], axis=-2)
+            change = np.maximum(change, np.abs(new - self.A[rows]).max(axis=(1, 2)))
+            self.A[rows] = new
+        return change
+
+    def one_step_efe(self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool) -> np.ndarray:
+        from ..efe import state_efe
+
+        qs_next = predict_all_actions(self.B, self.qs[rows], models=rows, tol=self.tol)
+        A = self.A[rows] if self.A.ndim == 3 else self.A
+        h = entropy(A, axis=-2) if ambiguity else None
+        return state_efe(qs_next, A, log_c[rows], h_A=h)
+
+    def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        g_k = G[rows, steps]  # [k, U, S]
+        return np.einsum("kus,ks->ku", g_k, self.qs[rows])
+
+    def dense_model(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        A = self.A[n] if self.A.ndim == 3 else self.A
+        B = self.B[n] if self.B.ndim == 4 else self.B
+        return A, B
+
+    @property
+    def nbytes(self) -> int:
+        arrays = (self.a, self.A, self.b, self.B, self.qs)
+        return sum(x.nbytes for x in arrays if x is not None)

@@ -1,0 +1,170 @@
+"""Agents that plan forward from their current belief at every step: classical and sophisticated inference.
+
+- :class:`CAIFAgent` enumerates all ``U**T`` policies (:func:`dpefe.caif_efe`), forms
+  ``Q(pi) = softmax(-gamma G(pi))`` and acts on the marginal of the first action:
+  ``P(u) = softmax(log E + alpha * log sum_{pi: pi_1 = u} Q(pi))``.
+- :class:`SIAgent` searches the tree of actions and observations (:func:`dpefe.si_efe`) and acts with
+  ``P(u) = softmax(log E - alpha * G(u))``.
+
+Both share perception, learning and preferences with every active-inference agent
+(:class:`~dpefe._src.agents.active_inference.ActiveInferenceAgent`); their cost per step is the planner's, which is
+why the paper replaces them with DPEFE. They plan run by run, on each run's model as dense arrays, and run on the
+dense engine unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from .. import checks
+from ..maths import log_stable, softmax
+from ..model import FullyObserved, GenerativeModel
+from ..planning.classical import check_enumeration_fits, enumerate_policies, first_action_marginal, policy_posterior
+from ..planning.sophisticated import SearchSettings, search
+from ..seeds import SeedLike
+from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Engine, _set
+
+__all__ = ["CAIFAgent", "CAIFConfig", "SIAgent", "SIConfig"]
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class _ForwardConfig(ActiveInferenceConfig):
+    horizon: int = 1
+    gamma: float = 1.0
+    ambiguity: bool = True
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _set(self, "horizon", checks.horizon(self.horizon))
+        _set(self, "gamma", checks.precision("gamma", self.gamma))
+        _set(self, "ambiguity", checks.flag("ambiguity", self.ambiguity))
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class CAIFConfig(_ForwardConfig):
+    """Settings of :class:`CAIFAgent` (besides those of :class:`ActiveInferenceConfig`).
+
+    Attributes:
+        horizon: ``T``, the policy length (default 4: 256 policies with 4 actions).
+        gamma: policy precision in ``Q(pi) = softmax(-gamma G(pi))`` (default 1).
+        ambiguity: include the expected-ambiguity term (default True).
+        memory_limit: bytes the enumeration may use (default half the available memory); a larger horizon is
+            refused when the agent is made, with the policy count and the estimate, unless ``force``.
+        force: enumerate even beyond ``memory_limit``.
+    """
+
+    horizon: int = 4
+    memory_limit: float | None = None
+    force: bool = False
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _set(self, "memory_limit", checks.memory_limit(self.memory_limit))
+        _set(self, "force", checks.flag("force", self.force))
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SIConfig(_ForwardConfig):
+    """Settings of :class:`SIAgent` (besides those of :class:`ActiveInferenceConfig`).
+
+    Attributes:
+        horizon: ``T``, search depth (default 3).
+        gamma: precision of ``Q(u | o) = softmax(-gamma G)`` inside the search (default 1).
+        ambiguity: include the expected-ambiguity term (default True).
+        prune: prune the search (default True): future actions with ``Q(u | o) < action_threshold`` and
+            observations with ``Q(o | u) < observation_threshold`` are not expanded (both default 1/16).
+        memory_limit, force: as for :class:`CAIFConfig`, per search.
+    """
+
+    horizon: int = 3
+    prune: bool = True
+    action_threshold: float = 1 / 16
+    observation_threshold: float = 1 / 16
+    memory_limit: float | None = None
+    force: bool = False
+
+    def settings(self) -> SearchSettings:
+        return SearchSettings(
+            self.gamma, self.ambiguity, self.prune, self.action_threshold, self.observation_threshold,
+            self.memory_limit, self.force,
+        ).checked()  # fmt: skip
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.settings()
+
+
+class _ForwardPlanner(ActiveInferenceAgent):
+    """Plans, for each run, from that run's belief with that run's model, as dense arrays: the dense engine holds
+    them as they are, so it is the automatic choice."""
+
+    auto_engine = Engine.DENSE
+
+    def _models(self, rows: np.ndarray):
+        identity = isinstance(self.prior.A, FullyObserved)
+        for i, n in enumerate(rows):
+            A, B = self.engine.dense_model(int(n))
+            yield i, n, (None if identity else A), B
+
+
+class CAIFAgent(_ForwardPlanner):
+    """Classical active inference: policy enumeration over a horizon (eq:EFE_CAI_eqn).
+
+    Args:
+        model: the generative model (see :class:`ActiveInferenceAgent`).
+        seeds: one seed per run.
+        config: a :class:`CAIFConfig`; ``**options`` replace its fields.
+    """
+
+    name = "caif"
+    summary = "CAIF: classical active inference, enumerating all U**T policies (default T = 4)"
+    Config = CAIFConfig
+    config: CAIFConfig
+
+    def __init__(
+        self, model: GenerativeModel, *, seeds: Sequence[SeedLike], config: CAIFConfig | None = None, **options
+    ) -> None:
+        super().__init__(model, seeds=seeds, config=config, **options)
+        cfg = self.config
+        check_enumeration_fits(
+            self.num_states, self.num_obs, self.num_actions, cfg.horizon, memory_limit=cfg.memory_limit, force=cfg.force
+        )
+
+    def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        p = np.empty((rows.size, self.num_actions))
+        for i, n, A, B in self._models(rows):
+            policies, G = enumerate_policies(A, B, self.log_C[n], self.qs[n], cfg.horizon, ambiguity=cfg.ambiguity)
+            marginal = first_action_marginal(policies, policy_posterior(G, gamma=cfg.gamma), self.num_actions)
+            p[i] = softmax(self.log_E + cfg.alpha * log_stable(marginal))
+        return p
+
+
+class SIAgent(_ForwardPlanner):
+    """Sophisticated inference: recursive tree search over actions and observations (eq:SIAF_equation_3).
+
+    Args:
+        model: the generative model (see :class:`ActiveInferenceAgent`).
+        seeds: one seed per run.
+        config: an :class:`SIConfig`; ``**options`` replace its fields.
+    """
+
+    name = "si"
+    summary = "SI: sophisticated inference, tree search over actions and observations with pruning (T = 3)"
+    Config = SIConfig
+    config: SIConfig
+
+    def __init__(
+        self, model: GenerativeModel, *, seeds: Sequence[SeedLike], config: SIConfig | None = None, **options
+    ) -> None:
+        super().__init__(model, seeds=seeds, config=config, **options)
+        self._settings = self.config.settings()
+
+    def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
+        efe = np.empty((rows.size, self.num_actions))
+        for i, n, A, B in self._models(rows):
+            efe[i] = search(A, B, self.log_C[n], self.qs[n], self.config.horizon, self._settings).G_root
+        return self._softmax_actions(efe)

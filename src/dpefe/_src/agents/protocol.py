@@ -1,0 +1,124 @@
+"""The protocol every agent follows, for one run or a batch of N independent runs, and agents' settings.
+
+An agent holds ``N`` runs (rows). The runner (or a user) drives it with four calls, each naming the rows it is
+about with an index array (``None`` means every row):
+
+1. :meth:`Agent.reset` ``(observations, rows)``: a new episode starts in ``rows`` with these first observations;
+2. :meth:`Agent.act` ``(rows) -> actions``: choose an action in each of ``rows``;
+3. :meth:`Agent.observe` ``(actions, observations, rewards, terminated, truncated, rows)``: take in the outcome
+   of the actions just chosen;
+4. :meth:`Agent.end_episode` ``(rows)``: the episode is over in ``rows`` (end-of-trial learning happens here).
+
+All arrays have one entry per row named. A run's randomness comes only from its own stream
+(:class:`dpefe._src.seeds.UniformStreams`), seeded from that run's seed, so a run behaves the same in any batch.
+
+Each agent class takes its hyperparameters as one frozen config dataclass (:class:`AgentConfig` subclasses),
+given whole (``config=``) or as keyword options of the constructor, checked against the class's config: a
+misspelt option is refused under the name of the class called.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+
+from .. import checks
+from ..errors import ConfigError
+from ..seeds import SeedLike, UniformStreams, as_rows
+
+__all__ = ["Agent", "AgentConfig"]
+
+Cfg = TypeVar("Cfg", bound="AgentConfig")
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class AgentConfig:
+    """Base of the agents' settings. Subclasses add fields with defaults and check them in ``__post_init__``."""
+
+    @classmethod
+    def build(cls: type[Cfg], config: Cfg | None, options: Mapping[str, Any], *, owner: str) -> Cfg:
+        """``config`` (default: the defaults) with ``options`` replacing fields; unknown options are refused
+        under ``owner`` (the agent class called)."""
+        if config is not None and not isinstance(config, cls):
+            raise ConfigError("config", f"{owner} takes a {cls.__name__}, got {type(config).__name__}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(options) - names)
+        if unknown:
+            raise ConfigError(unknown[0], f"not an option of {owner}; its options are {', '.join(sorted(names))}")
+        base = config if config is not None else cls()
+        return dataclasses.replace(base, **options) if options else base
+
+    def as_dict(self) -> dict[str, Any]:
+        """The settings as plain values (enums as their values), e.g. for a results store."""
+        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+
+def _plain(value: object) -> object:
+    if isinstance(value, checks.Choice):
+        return value.value
+    return value
+
+
+class Agent(ABC):
+    """Base class of all agents: N runs, each with its own random stream.
+
+    Args:
+        num_obs: number of observations the agent can receive (for an MDP, the states).
+        num_actions: number of actions ``U``.
+        seeds: one seed per run; the batch size ``N`` is ``len(seeds)``.
+    """
+
+    #: The agent's command-line name (``dpefe run --agent NAME``).
+    name: ClassVar[str] = ""
+    #: One line for ``dpefe list``.
+    summary: ClassVar[str] = ""
+    #: The agent's settings class.
+    Config: ClassVar[type[AgentConfig]] = AgentConfig
+
+    def __init__(self, num_obs: int, num_actions: int, *, seeds: Sequence[SeedLike]) -> None:
+        self.num_obs = checks.whole_number("num_obs", num_obs, low=1)
+        self.num_actions = checks.whole_number("num_actions", num_actions, low=1)
+        seeds = checks.seed_list(seeds)
+        self.num_runs = len(seeds)
+        self.random = UniformStreams(seeds)
+
+    def rows(self, rows: np.ndarray | None) -> np.ndarray:
+        """Row indices from ``None`` (all), a boolean mask or indices."""
+        return as_rows(rows, self.num_runs)
+
+    @abstractmethod
+    def reset(self, observations: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """A new episode starts in ``rows`` with first ``observations`` ``[k]``."""
+
+    @abstractmethod
+    def act(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """Choose an action in each of ``rows``: ``[k]`` ints."""
+
+    @abstractmethod
+    def observe(
+        self,
+        actions: np.ndarray,
+        observations: np.ndarray,
+        rewards: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        rows: np.ndarray | None = None,
+    ) -> None:
+        """Take in the outcome of the ``actions`` just chosen in ``rows`` (all arrays ``[k]``)."""
+
+    def end_episode(self, rows: np.ndarray | None = None) -> None:  # noqa: B027 - optional hook
+        """The episode is over in ``rows``; agents that learn at the end of a trial do it here."""
+
+    def _indices(self, name: str, values: np.ndarray, k: int, high: int) -> np.ndarray:
+        """``values`` as ``k`` integers in ``0..high-1``, or ConfigError naming ``name``."""
+        arr = np.asarray(values)
+        if arr.size != k or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+            raise ConfigError(name, f"expected {k} integer entries (one per row), got {arr.dtype} {arr.shape}")
+        arr = arr.astype(np.intp, copy=False).reshape(-1)
+        if arr.size and (arr.min() < 0 or arr.max() >= high):
+            raise ConfigError(name, f"expected values in 0..{high - 1}, got {arr.min()}..{arr.max()}")
+        return arr

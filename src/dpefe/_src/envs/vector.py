@@ -1,0 +1,142 @@
+"""N independent copies of a grid-world task stepped at once (Gymnasium's vector-env API).
+
+The copies run on :class:`~dpefe._src.envs.engine.GridCopies`: a copy's trajectory depends only on its own seed,
+actions and resets, never on the other copies of the batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from .. import checks
+from ..errors import ConfigError, InputError
+from .engine import GridCopies, TrueModel, check_seed
+from .rules import NUM_ACTIONS, GridTask
+
+__all__ = ["GridWorldVectorEnv"]
+
+
+class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
+    """``num_envs`` independent copies of a :class:`~dpefe.envs.gridworld.GridTask`, stepped with numpy.
+
+    Autoreset is disabled (``metadata["autoreset_mode"] = AutoresetMode.DISABLED``): reset the copies that
+    ended with ``reset(options={"reset_mask": mask})``. A copy that ended and is stepped again without a reset
+    is frozen: its observation and state stay, its reward is 0, its ``terminated``/``truncated`` flags stay
+    ``True``, and it draws no random number (``info["stepped"]`` says which copies moved), so a runner can
+    keep stepping a batch whose copies finish at different times.
+
+    Seeds (``reset(seed=...)``): ``None`` continues each copy's stream (copies never seeded get fresh
+    entropy); an ``int`` ``s`` seeds copy ``i`` with ``s + i``; a list gives one seed (or ``None``) per copy.
+    A seeded copy restarts from scratch: stream, episode counter (0) and goal (the task's). With a
+    ``reset_mask`` only the masked copies reset, and only their seeds are used.
+
+    ``info`` holds ``"goal" [N]`` (each copy's current goal), ``"state" [N]`` (the true positions, for
+    analysis and tests, not for agents), ``"episode" [N]`` (episode index since the copy was seeded),
+    ``"elapsed_steps" [N]``, and after a step ``"stepped" [N]``.
+
+    Observations ``[N]`` int64 in ``0..S-1``, actions ``[N]`` int in ``0..3``; rewards ``[N]`` float64.
+    """
+
+    def __init__(self, task: GridTask, num_envs: int) -> None:
+        if not isinstance(task, GridTask):
+            raise ConfigError("task", f"expected a GridTask, got {type(task).__name__}")
+        self.num_envs = checks.whole_number("num_envs", num_envs, low=1)
+        self._task = task
+        self._copies = GridCopies(task, self.num_envs)
+        self.metadata = {"autoreset_mode": AutoresetMode.DISABLED, "render_modes": []}
+        self.render_mode = None
+        self.single_observation_space = spaces.Discrete(task.num_observations)
+        self.single_action_space = spaces.Discrete(NUM_ACTIONS)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+    @property
+    def seeds(self) -> tuple[int | None, ...]:
+        """The seed each copy was last restarted with (``None`` before the first reset)."""
+        return tuple(self._copies.seeds)
+
+    # -- the API ------------------------------------------------------------------------------------------
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all copies, or those of ``options["reset_mask"]`` (bool ``[N]``): ``(obs [N], info)``."""
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif checks.is_whole(seed):
+            base = check_seed(seed)
+            seeds = [base + i for i in range(n)]  # type: ignore[operator]
+        elif isinstance(seed, list | tuple | np.ndarray):
+            if len(seed) != n:
+                raise ConfigError("seed", f"a list of seeds must have num_envs={n} entries, got {len(seed)}")
+            seeds = [check_seed(s) for s in seed]
+        else:
+            raise ConfigError("seed", f"expected None, an int or a list of {n} seeds, got {type(seed).__name__}")
+        if options is not None and not isinstance(options, dict):
+            raise ConfigError("options", f"expected a dict or None, got {type(options).__name__}")
+        if options is not None and "reset_mask" in options:
+            rows = np.flatnonzero(_check_reset_mask(options["reset_mask"], n))
+        else:
+            rows = np.arange(n)
+            if checks.is_whole(seed):
+                super().reset(seed=int(seed))  # type: ignore[call-overload]
+        self._copies.reset(rows, [seeds[r] for r in rows])
+        return self._copies.observation.copy(), self._info()
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step with ``actions [N]``: ``(obs, rewards, terminated, truncated, info)``, arrays ``[N]``.
+
+        ``truncated`` is set when a copy's step count in its episode reaches ``task.max_steps`` (it may be set
+        together with ``terminated``).
+        """
+        c = self._copies
+        a = np.asarray(actions)
+        if a.shape != (self.num_envs,) or not np.issubdtype(a.dtype, np.integer):
+            raise InputError(
+                "actions",
+                f"expected {self.num_envs} integer actions [N], got shape {a.shape} dtype {a.dtype}",
+            )
+        if a.min() < 0 or a.max() >= NUM_ACTIONS:
+            raise InputError("actions", f"expected actions in 0..{NUM_ACTIONS - 1}, got {a.min()}..{a.max()}")
+        rewards, stepped = c.step(a.astype(np.intp, copy=False))
+        c.truncated |= stepped & (c.elapsed >= self._task.max_steps)
+        info = self._info()
+        info["stepped"] = stepped
+        return c.observation.copy(), rewards, c.terminated.copy(), c.truncated.copy(), info
+
+    def _info(self) -> dict[str, Any]:
+        c = self._copies
+        return {
+            "goal": c.goal.copy(),
+            "state": c.position.copy(),
+            "episode": c.episode.copy(),
+            "elapsed_steps": c.elapsed.copy(),
+        }
+
+    def __repr__(self) -> str:
+        task = self._task
+        return f"GridWorldVectorEnv({task.maze.name!r}, variant={task.variant!r}, num_envs={self.num_envs})"
+
+
+def _check_reset_mask(mask: object, n: int) -> np.ndarray:
+    """Gymnasium's checks of ``options["reset_mask"]``: a bool ndarray ``[n]`` with at least one ``True``."""
+    if not isinstance(mask, np.ndarray):
+        raise TypeError(f"`options['reset_mask']` must be a numpy array, got {type(mask)}")
+    if mask.shape != (n,):
+        raise ConfigError("reset_mask", f"`options['reset_mask']` must have shape `({n},)`, got {mask.shape}")
+    if mask.dtype != np.bool_:
+        raise TypeError(f"`options['reset_mask']` must have `dtype=np.bool_`, got {mask.dtype}")
+    if not mask.any():
+        raise ConfigError("reset_mask", "`options['reset_mask']` must contain at least one True value")
+    return mask

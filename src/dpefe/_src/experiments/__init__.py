@@ -1,0 +1,1 @@
+"""Experiments: agent presets, run configurations, the runner, the results store and summaries."""

@@ -1,0 +1,114 @@
+"""Building an agent for a grid-world task, by command-line name and preset.
+
+Presets (:class:`Preset`):
+
+- ``"paper"`` (default): the paper's agents with this package's defaults. DPEFE and AIF (T = 1) learn ``B`` from a
+  flat Dirichlet prior (``epsilon`` = 1e-8 per entry, stored sparse); in the stochastic paper variant they know the
+  true likelihood ``A`` (the paper gives its agents no prior about ``B``, ``C`` and ``D`` only); elsewhere
+  ``A = I``. DPEFE learns ``C`` on first reaching the goal.
+- ``"reference"``: the published code's agents, e.g. DPEFE told the goal from the start, one plan per episode,
+  ``alpha = 1024``; Q-learning without terminal handling.
+
+Each run's seed gives the agent's stream (its ``agent`` child) and any random prior (its ``prior`` child),
+through :class:`~dpefe._src.seeds.RunSeeds`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import scipy.sparse as sp
+
+from .. import checks
+from ..agents import AGENTS, AIFT1Agent, CAIFAgent, DPEFEAgent, SIAgent
+from ..agents.active_inference import ActiveInferenceAgent
+from ..agents.protocol import Agent
+from ..checks import Choice
+from ..envs.rules import GridTask, Variant
+from ..errors import ConfigError
+from ..model import Dirichlet, FullyObserved, GenerativeModel
+from ..seeds import RunSeeds, SeedLike
+
+__all__ = ["build_agent", "Preset", "REFERENCE_E", "PLANNING_AGENTS", "paper_prior", "FLAT_PRIOR"]
+
+
+class Preset(Choice):
+    """Which settings :func:`build_agent` gives an agent."""
+
+    PAPER = "paper"
+    REFERENCE = "reference"
+
+
+#: The flat Dirichlet count of every entry of a learned ``B`` (Algorithm 1's epsilon) in the paper preset.
+FLAT_PRIOR = 1e-8
+#: The published runs' Z-learning parameter ``e`` of AIF (T = 1), by maze (21x21 used 20000-40000).
+REFERENCE_E = {"maze-11x11": 12000.0, "maze-21x21": 30000.0, "maze-31x31": 80000.0}
+_REFERENCE_E_GOAL_CHANGE = {"maze-21x21": 40000.0, "maze-31x31": 40000.0}
+
+#: Agents that plan over a horizon (``horizon=``, ``dpefe run --horizon``).
+PLANNING_AGENTS = tuple(cls.name for cls in (DPEFEAgent, CAIFAgent, SIAgent))
+
+
+def paper_prior(task: GridTask, *, epsilon: float = FLAT_PRIOR) -> GenerativeModel:
+    """The paper preset's model of ``task``: ``A`` known (the true sparse ``A`` in the paper's POMDP, else
+    ``A = I``), ``B`` a flat Dirichlet prior of ``epsilon`` per entry, ``C`` to be learned, ``D`` uniform."""
+    S, U = task.num_states, task.num_actions
+    A = sp.csr_array(task.likelihood()) if task.variant is Variant.PAPER else FullyObserved(S)
+    return GenerativeModel.create(A, Dirichlet.flat((S, S, U), epsilon))
+
+
+def build_agent(
+    name: str,
+    task: GridTask,
+    seeds: Sequence[SeedLike],
+    *,
+    preset: Preset | str = Preset.PAPER,
+    **options: object,
+) -> Agent:
+    """An agent named ``name`` (see ``AGENTS``) holding one run per seed, for ``task``.
+
+    Args:
+        seeds: the runs' seeds (see the module docstring).
+        preset: ``"paper"`` or ``"reference"``.
+        options: the agent's settings (e.g. ``horizon=40``), replacing the preset's; active-inference agents also
+            take ``epsilon``, the flat prior count of ``B`` in the paper preset.
+
+    Raises:
+        ConfigError: for an unknown agent or preset, or an option the agent does not take.
+    """
+    if name not in AGENTS:
+        raise ConfigError("agent", f"unknown agent {name!r}; known: {', '.join(AGENTS)}")
+    preset = checks.choice("preset", preset, Preset)
+    cls = AGENTS[name]
+    runs = [RunSeeds(s) for s in checks.seed_list(seeds)]
+    agent_seeds = [r.agent for r in runs]
+    options = {k: v for k, v in options.items() if v is not None}
+    if "epsilon" in options and not issubclass(cls, ActiveInferenceAgent):
+        raise ConfigError("epsilon", f"not an option of {cls.__name__} (it has no generative model)")
+    if preset is Preset.REFERENCE:
+        return _reference(cls, task, runs, options)
+    if issubclass(cls, ActiveInferenceAgent):
+        prior = paper_prior(task, epsilon=options.pop("epsilon", FLAT_PRIOR))
+        return cls(prior, seeds=agent_seeds, **options)
+    return cls(task.num_observations, task.num_actions, seeds=agent_seeds, **options)
+
+
+def _reference(cls: type[Agent], task: GridTask, runs: list[RunSeeds], options: dict) -> Agent:
+    S, U = task.num_states, task.num_actions
+    agent_seeds = [r.agent for r in runs]
+    if "epsilon" in options:
+        raise ConfigError("epsilon", "the reference preset fixes the prior; use --preset paper to set epsilon")
+    if cls is DPEFEAgent:
+        return DPEFEAgent.reference(
+            S, U, seeds=agent_seeds, goal=task.goal, prior_seeds=[r.prior for r in runs], **options
+        )
+    if cls is AIFT1Agent:
+        table = _REFERENCE_E_GOAL_CHANGE if task.goal_change_every else REFERENCE_E
+        options.setdefault("e", table.get(task.maze.name, REFERENCE_E["maze-11x11"]))
+        return AIFT1Agent.reference(S, U, seeds=agent_seeds, **options)
+    if cls in (CAIFAgent, SIAgent):
+        raise ConfigError("preset", f"the published code has no {cls.name!r} agent; use --preset paper")
+    reference = getattr(cls, "reference", None)
+    if reference is None:
+        return cls(task.num_observations, U, seeds=agent_seeds, **options)
+    return reference(task.num_observations, U, seeds=agent_seeds, **options)

@@ -1,0 +1,366 @@
+"""Agent steps on sparse models (compiled): belief prediction, the observation update, count updates, the one-step
+expected free energy and the expected free energy of a plan under a belief.
+
+The dense versions are :mod:`dpefe._src.inference`, :mod:`dpefe._src.learning` and :mod:`dpefe._src.efe`; the
+tests check that both give the same numbers.
+
+**Beliefs** of N runs: ``qs [N, S]`` (every entry's value), and for each run the states listed in
+``supp[n, :nsupp[n]]`` and a background ``bg[n]``: every state not listed has ``qs[n, s] == bg[n]``. The
+background is 0 unless the last observation update left a significant mass on every state (then it is the
+common value of the unlisted states). Entries at or below the belief tolerance are set to 0 and the others
+renormalised, so a step costs ``O(support * slots)``, not ``O(S)``.
+
+**Transitions** are column tables (:mod:`dpefe._src.tables`) ``(base, total, fill, idx, val)``; a table with one
+matrix is shared by every run. **Likelihoods** are ``A = I`` (kind 0) or a known ``A`` given by its rows (CSR:
+``indptr, indices, data``) for the observation update and its columns (CSC plus row sums) for the risk.
+
+Perception (eq:prior, eq:beliefspomdp), with the floored logarithms of the dense path, ``f = LOG_FLOOR``::
+
+    prior[s'] = sum_s qs[s] B[s', s, u]       = bgP + acc[s']   (acc sparse)
+    post[s]   = max(prior[s], f) max(A[o, s], f) / Z
+
+Outside the states touched by ``acc`` and the row ``A[o, :]``, ``prior = bgP`` and ``A = 0``, so every such state
+has the same weight ``max(bgP, f) f``; ``Z`` includes them all.
+
+Learning (eq:learning): ``b[:, s, u] += lr qs_prev[s] post`` for every ``s`` in the previous belief; a posterior
+background adds to the column's background count, its listed states to their slots.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .efe import ambiguity, likelihood_stats, risk_csc, risk_identity
+
+__all__ = ["observe", "reset", "one_step_efe", "plan_efe", "table_change", "LOG_FLOOR"]
+
+LOG_FLOOR = 1e-16
+
+
+@njit(cache=True)
+def _predict(n, u, qs, supp, nsupp, bg, table, r, acc, mark, touched):  # pragma: no cover - compiled
+    """``prior = B[:, :, u] @ qs[n]`` as ``bgP + acc`` at ``touched[:nt]``: returns ``(bgP, nt)``."""
+    base, total, fill, idx, val = table
+    S = qs.shape[1]
+    dense = bg[n] > 0.0
+    count = S if dense else nsupp[n]
+    bgp = 0.0
+    nt = 0
+    for i in range(count):
+        s = i if dense else supp[n, i]
+        w = qs[n, s]
+        inv = 1.0 / total[r, s, u]
+        bgp += w * base[r, s, u] * inv
+        wi = w * inv
+        for j in range(fill[r, s, u]):
+            t = idx[r, s, u, j]
+            if mark[t] == 0:
+                mark[t] = 1
+                touched[nt] = t
+                nt += 1
+            acc[t] += wi * val[r, s, u, j]
+    return bgp, nt
+
+
+@njit(cache=True)
+def _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol):  # pragma: no cover
+    """The observation update of a prediction ``(bgp, acc at touched[:nt])`` with observation ``o``.
+
+    Appends the states of the row ``A[o, :]`` to ``touched``; writes each candidate's posterior to ``post[t]``.
+    Returns ``(number of candidates, background of the posterior)`` (0 when it is at most ``tol``).
+    """
+    indptr, indices, data = a_rows
+    if a_kind == 0:
+        first, last = 0, 1
+    else:
+        first, last = indptr[o], indptr[o + 1]
+    for k in range(first, last):
+        t = o if a_kind == 0 else indices[k]
+        if mark[t] == 0:
+            mark[t] = 1
+            touched[nt] = t
+            nt += 1
+        aval[t] = 1.0 if a_kind == 0 else data[k]
+    w_out = max(bgp, LOG_FLOOR) * LOG_FLOOR
+    Z = (S - nt) * w_out
+    for i in range(nt):
+        t = touched[i]
+        w = max(bgp + acc[t], LOG_FLOOR) * max(aval[t], LOG_FLOOR)
+        post[t] = w
+        Z += w
+    for i in range(nt):
+        post[touched[i]] /= Z
+    background = w_out / Z
+    return nt, (background if background > tol and nt < S else 0.0)
+
+
+@njit(cache=True)
+def _missing_slots(c_fill, c_idx, keep, post_states):  # pragma: no cover - compiled
+    """How many of ``post_states[:keep]`` have no slot in a column (``c_fill`` slots ``c_idx``)."""
+    missing = 0
+    for j in range(keep):
+        t = post_states[j]
+        found = False
+        for w in range(c_fill):
+            if c_idx[w] == t:
+                found = True
+                break
+        if not found:
+            missing += 1
+    return missing
+
+
+@njit(cache=True)
+def _learn_column(counts, n, s, u, weight, post_bg, keep, post_states, post_vals, S, inc):  # pragma: no cover
+    """``b[:, s, u] += weight * post`` in place; returns the largest change of the column's mean."""
+    base, total, fill, idx, val = counts
+    t0, b0 = total[n, s, u], base[n, s, u]
+    f0 = fill[n, s, u]
+    f1 = f0
+    mass = S * post_bg
+    for j in range(keep):
+        t = post_states[j]
+        add = weight * (post_vals[j] - post_bg)
+        mass += post_vals[j] - post_bg
+        slot = -1
+        for w in range(f1):
+            if idx[n, s, u, w] == t:
+                slot = w
+                break
+        if slot < 0:
+            slot = f1
+            idx[n, s, u, slot] = t
+            val[n, s, u, slot] = 0.0
+            f1 += 1
+        inc[slot] += add
+    b1 = b0 + weight * post_bg
+    t1 = t0 + weight * mass
+    change = abs(b1 / t1 - b0 / t0) if f1 < S else 0.0  # the entries without a slot
+    for w in range(f1):
+        v0 = val[n, s, u, w]
+        v1 = v0 + inc[w]
+        inc[w] = 0.0
+        change = max(change, abs((b1 + v1) / t1 - (b0 + v0) / t0))
+        val[n, s, u, w] = v1
+    base[n, s, u] = b1
+    total[n, s, u] = t1
+    fill[n, s, u] = f1
+    return change
+
+
+@njit(cache=True)
+def observe(
+    rows, actions, obs, belief, model, learn, counts, lr, a_kind, a_rows, tol, start, change
+):  # pragma: no cover
+    """One step of perception and learning for the runs ``rows[start:]`` (module docstring), in place.
+
+    Args:
+        belief: ``(qs, supp, nsupp, bg)``.
+        model: the transition table the runs perceive with (``R = 1``: shared); counts: the table they learn into
+            (``learn``), possibly the same arrays.
+        a_kind, a_rows: the likelihood (0: ``A = I``; 1: CSR rows ``(indptr, indices, data)``).
+        change: ``[k]``, set to each run's largest change of a mean.
+    Returns:
+        ``(-1, 0)`` when done, or ``(i, width)``: run ``rows[i]`` needs ``width`` slots per column; nothing of it was
+        changed, and the caller grows ``counts`` and calls again from ``i``.
+    """
+    qs, supp, nsupp, bg = belief
+    S = qs.shape[1]
+    shared = model[0].shape[0] == 1
+    acc = np.zeros(S)
+    post = np.zeros(S)
+    aval = np.zeros(S)
+    mark = np.zeros(S, dtype=np.int8)
+    touched = np.zeros(S, dtype=np.int64)
+    post_states = np.zeros(S, dtype=np.int64)
+    post_vals = np.zeros(S)
+    inc = np.zeros(counts[3].shape[-1] + S)
+    for i in range(start, rows.size):
+        n, u, o = rows[i], actions[i], obs[i]
+        bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, 0 if shared else n, acc, mark, touched)
+        nt, post_bg = _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol)
+        keep = 0
+        mass = 0.0
+        for j in range(nt):
+            t = touched[j]
+            if post_bg > 0.0 or post[t] > tol:
+                post_states[keep] = t
+                post_vals[keep] = post[t]
+                mass += post[t]
+                keep += 1
+            acc[t] = 0.0
+            aval[t] = 0.0
+            mark[t] = 0
+        if post_bg == 0.0:  # the entries left out are 0 now: the kept ones carry all the mass
+            for j in range(keep):
+                post_vals[j] /= mass
+        change[i] = 0.0
+        if learn:
+            need = _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states)
+            if need > counts[3].shape[-1]:
+                return i, need
+            dense = bg[n] > 0.0
+            for m in range(S if dense else nsupp[n]):
+                s = m if dense else supp[n, m]
+                c = _learn_column(counts, n, s, u, lr * qs[n, s], post_bg, keep, post_states, post_vals, S, inc)
+                change[i] = max(change[i], c)
+        _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
+    return -1, 0
+
+
+@njit(cache=True)
+def _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states):  # pragma: no cover - compiled
+    """The slots per column the count update of run ``n`` needs (at least the table's width)."""
+    fill, idx = counts[2], counts[3]
+    width = idx.shape[-1]
+    need = width
+    dense = bg[n] > 0.0
+    for m in range(qs.shape[1] if dense else nsupp[n]):
+        s = m if dense else supp[n, m]
+        f = fill[n, s, u]
+        if f + keep > width:
+            need = max(need, f + _missing_slots(f, idx[n, s, u], keep, post_states))
+    return need
+
+
+@njit(cache=True)
+def _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals):  # pragma: no cover - compiled
+    S = qs.shape[1]
+    if bg[n] > 0.0 or post_bg > 0.0:
+        for s in range(S):
+            qs[n, s] = post_bg
+    else:
+        for m in range(nsupp[n]):
+            qs[n, supp[n, m]] = 0.0
+    for j in range(keep):
+        qs[n, post_states[j]] = post_vals[j]
+        supp[n, j] = post_states[j]
+    nsupp[n] = keep
+    bg[n] = post_bg
+
+
+@njit(cache=True)
+def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, out):  # pragma: no cover - compiled
+    """``out[i, u] = risk + ambiguity`` of ``B[:, :, u] @ qs[rows[i]]`` (AIF, T = 1; eq:EFE_CAI_eqn at T = 1).
+
+    ``lc [N, O]`` log-preferences of every run (constants per run shift every action alike); ``a_csc`` as in
+    :func:`dpefe._src.kernels.plan.immediate_efe`; ``h = H(A)`` ``[S]``.
+    """
+    qs, supp, nsupp, bg = belief
+    S = qs.shape[1]
+    U = model[0].shape[2]
+    shared = model[0].shape[0] == 1
+    indptr, indices, data, rsum = a_csc
+    O = lc.shape[1]
+    acc = np.zeros(S)
+    mark = np.zeros(S, dtype=np.int8)
+    touched = np.zeros(S, dtype=np.int64)
+    vals = np.zeros(S)
+    q = np.zeros(O)
+    omark = np.zeros(O, dtype=np.int8)
+    otouched = np.zeros(O, dtype=np.int64)
+    stats = likelihood_stats(rsum)
+    sum_h = h.sum()
+    for i in range(rows.size):
+        n = rows[i]
+        lci = lc[n]
+        sum_lc = lci.sum()
+        if a_kind == 1:
+            stats[2] = np.dot(rsum, lci)
+        for u in range(U):
+            bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, 0 if shared else n, acc, mark, touched)
+            for j in range(nt):
+                t = touched[j]
+                vals[j] = acc[t]
+                acc[t] = 0.0
+                mark[t] = 0
+            if a_kind == 0:
+                g = risk_identity(bgp, touched, vals, nt, 1.0, S, lci, sum_lc)
+            else:
+                g = risk_csc(bgp, touched, vals, nt, 1.0, indptr, indices, data, rsum, lci, stats, q, omark, otouched)
+            if with_ambiguity:
+                g += ambiguity(bgp, touched, vals, nt, 1.0, h, sum_h)
+            out[i, u] = g
+
+
+@njit(cache=True)
+def plan_efe(rows, belief, G, step, out):  # pragma: no cover - compiled
+    """``out[i, u] = sum_s qs[n, s] G[n, k, u, s]`` for ``n = rows[i]``, ``k = step[i]`` (eq:action_sampling)."""
+    qs, supp, nsupp, bg = belief
+    S = qs.shape[1]
+    U = G.shape[2]
+    for i in range(rows.size):
+        n = rows[i]
+        g = G[n, step[i]]
+        dense = bg[n] > 0.0
+        for u in range(U):
+            a = 0.0
+            for m in range(S if dense else nsupp[n]):
+                s = m if dense else supp[n, m]
+                a += qs[n, s] * g[u, s]
+            out[i, u] = a
+
+
+@njit(cache=True)
+def reset(rows, obs, prior, a_kind, a_rows, tol, belief):  # pragma: no cover - compiled
+    """The first belief of an episode: ``post = max(prior, f) max(A[o, :], f) / Z`` from a dense ``prior [k, S]``
+    (``D``), with entries at or below ``tol`` set to 0 and the others renormalised; ``O(S)`` per run."""
+    qs, supp, nsupp, bg = belief
+    S = qs.shape[1]
+    indptr, indices, data = a_rows
+    w = np.empty(S)
+    for i in range(rows.size):
+        n, o = rows[i], obs[i]
+        for s in range(S):
+            w[s] = max(prior[i, s], LOG_FLOOR) * LOG_FLOOR
+        if a_kind == 0:
+            w[o] = max(prior[i, o], LOG_FLOOR)
+        else:
+            for k in range(indptr[o], indptr[o + 1]):
+                s = indices[k]
+                w[s] = max(prior[i, s], LOG_FLOOR) * max(data[k], LOG_FLOOR)
+        total = w.sum()
+        Z = 0.0
+        for s in range(S):
+            if w[s] / total > tol:
+                Z += w[s]
+        keep = 0
+        for s in range(S):
+            if w[s] / total > tol:
+                qs[n, s] = w[s] / Z
+                supp[n, keep] = s
+                keep += 1
+            else:
+                qs[n, s] = 0.0
+        nsupp[n] = keep
+        bg[n] = 0.0
+
+
+@njit(cache=True)
+def table_change(live, snapshot, rows, S):  # pragma: no cover - compiled
+    """``out[i]``: the largest difference between the means of two tables of run ``rows[i]`` whose slots of
+    ``snapshot`` are a subset of those of ``live`` (the counts only grow); ``O(S U W^2)``."""
+    lb, lt, lf, li, lv = live
+    sb, st, sf, si, sv = snapshot
+    U = lb.shape[2]
+    out = np.zeros(rows.size)
+    for i in range(rows.size):
+        n = rows[i]
+        worst = 0.0
+        for s in range(lb.shape[1]):
+            for u in range(U):
+                x_live = lb[n, s, u] / lt[n, s, u]
+                x_snap = sb[n, s, u] / st[n, s, u]
+                if lf[n, s, u] < S:
+                    worst = max(worst, abs(x_live - x_snap))
+                for w in range(lf[n, s, u]):
+                    t = li[n, s, u, w]
+                    old = x_snap
+                    for v in range(sf[n, s, u]):
+                        if si[n, s, u, v] == t:
+                            old = (sb[n, s, u] + sv[n, s, u, v]) / st[n, s, u]
+                            break
+                    worst = max(worst, abs((lb[n, s, u] + lv[n, s, u, w]) / lt[n, s, u] - old))
+        out[i] = worst
+    return out

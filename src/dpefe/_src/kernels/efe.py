@@ -1,0 +1,97 @@
+"""The risk and ambiguity of a state distribution that is a flat background plus sparse entries (compiled).
+
+A distribution ``p [S]`` here is ``p[s] = x0`` for every state but ``n`` entries ``p[idx[j]] = x0 + scale * val[j]``
+(a column of a :class:`~dpefe._src.tables.ColumnTable`, or a predicted belief). Its outcome distribution is
+``qo = A @ p`` and (eq:efeeqnpomdp, the dense version is :mod:`dpefe._src.efe`)::
+
+    risk      = KL(qo || C) = sum_o qo log qo - qo log C
+    ambiguity = sum_s p[s] H(A[:, s])
+
+With ``A = I``: ``qo = p``. With a known ``A`` (CSC arrays), ``qo = x0 r + Q`` where ``r = A @ 1`` and
+``Q = A @ (scale * val)`` is sparse, so ``sum_o f(qo_o)`` (``f(x) = x log x``) is the background's closed form
+``x0 log(x0) sum(r) + x0 sum f(r)`` plus ``f(x0 r_o + Q_o) - f(x0 r_o)`` over the nonzeros of ``Q``, and
+``sum_o qo_o log C_o = x0 (r . log C) + Q . log C``. Either way the cost is ``O(n)`` (times the nonzeros of a
+column of ``A``), not ``O(S)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["xlogx", "likelihood_stats", "risk_identity", "risk_csc", "ambiguity"]
+
+
+@njit(cache=True, inline="always")
+def xlogx(x):  # pragma: no cover - compiled
+    """``x log x`` with ``0 log 0 = 0``."""
+    return x * math.log(x) if x > 0.0 else 0.0
+
+
+@njit(cache=True)
+def likelihood_stats(rsum):  # pragma: no cover - compiled
+    """``[sum(r), sum f(r), 0]`` for the row sums ``r = A @ 1``; the caller sets the last to ``r . log C``."""
+    stats = np.zeros(3)
+    for o in range(rsum.size):
+        stats[0] += rsum[o]
+        stats[1] += xlogx(rsum[o])
+    return stats
+
+
+@njit(cache=True)
+def risk_identity(x0, idx, val, n, scale, S, lc, sum_lc):  # pragma: no cover - compiled
+    """``KL(p || C)`` for ``A = I`` (see the module docstring); ``sum_lc = sum_o log C_o``."""
+    r = 0.0
+    lc_entries = 0.0
+    for j in range(n):
+        m = x0 + scale * val[j]
+        o = idx[j]
+        r += xlogx(m) - m * lc[o]
+        lc_entries += lc[o]
+    if x0 > 0.0:
+        r += (S - n) * xlogx(x0) - x0 * (sum_lc - lc_entries)
+    return r
+
+
+@njit(cache=True)
+def risk_csc(x0, idx, val, n, scale, indptr, indices, data, rsum, lc, stats, q, mark, touched):  # pragma: no cover
+    """``KL(A @ p || C)`` for a known ``A`` in CSC form (see the module docstring).
+
+    ``rsum = A @ 1`` ``[O]``; ``stats = (sum(r), sum f(r), r . log C)``; ``q``, ``mark`` (``[O]``, zero) and
+    ``touched`` (``[O]``) are scratch, left zero.
+    """
+    nt = 0
+    for j in range(n):
+        w = scale * val[j]
+        s = idx[j]
+        for k in range(indptr[s], indptr[s + 1]):
+            o = indices[k]
+            if mark[o] == 0:
+                mark[o] = 1
+                touched[nt] = o
+                nt += 1
+            q[o] += w * data[k]
+    ent = 0.0
+    cross = 0.0
+    if x0 > 0.0:
+        ent = x0 * math.log(x0) * stats[0] + x0 * stats[1]
+        cross = x0 * stats[2]
+    for t in range(nt):
+        o = touched[t]
+        b = x0 * rsum[o]
+        ent += xlogx(b + q[o]) - xlogx(b)
+        cross += q[o] * lc[o]
+        q[o] = 0.0
+        mark[o] = 0
+    return ent - cross
+
+
+@njit(cache=True)
+def ambiguity(x0, idx, val, n, scale, h, sum_h):  # pragma: no cover - compiled
+    """``sum_s p[s] H(A[:, s])`` with ``h = H(A)`` ``[S]`` and ``sum_h = sum(h)``."""
+    a = x0 * sum_h
+    for j in range(n):
+        a += scale * val[j] * h[idx[j]]
+    return a

@@ -1,0 +1,219 @@
+"""Classical active inference (CAIF): expected free energy of every policy by enumeration (eq:EFE_CAI_eqn).
+
+A policy is a sequence of ``T`` actions ``pi = (pi_1, ..., pi_T)``. With ``Q(s_1 | pi) = B[:, :, pi_1] @ qs``,
+``Q(s_{t+1} | pi) = B[:, :, pi_{t+1}] @ Q(s_t | pi)`` and ``Q(o_t | pi) = A @ Q(s_t | pi)``::
+
+    G(pi) = sum_{t=1..T} KL[Q(o_t | pi) || C]  +  E_{Q(s_t | pi)} H[A[:, s_t]]
+    Q(pi) = softmax(-gamma * G(pi) + log prior(pi))
+
+All ``U**T`` policies are evaluated together, level by level over the policy tree: the beliefs of every prefix
+of length ``t`` form one ``[U**t, S]`` array, so the cost is ``O(S^2 U^T)`` arithmetic in ``T`` vectorised
+steps (the paper's ``O(S U^T)`` for sparse dynamics). The memory needed grows as ``U**T`` too, so
+:func:`caif_efe` estimates it first and refuses (``IntractableError``) a problem that would not fit, unless
+``force=True``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .. import checks
+from ..efe import state_efe
+from ..errors import IntractableError, ModelError
+from ..maths import entropy, softmax
+from ..model import FullyObserved, GenerativeModel
+from .inputs import model_and_args, preferences
+from .memory import format_bytes
+from .memory import memory_limit as resolve_memory_limit
+
+__all__ = [
+    "PolicyEFE",
+    "caif_efe",
+    "policy_posterior",
+    "first_action_marginal",
+    "enumeration_bytes",
+    "check_enumeration_fits",
+    "dense_model",
+    "check_belief",
+]
+
+
+class PolicyEFE(NamedTuple):
+    """Result of :func:`caif_efe`.
+
+    Attributes:
+        policies: ``[U**T, T]`` ints in lexicographic order (policy ``p`` has
+            ``p = sum_t policies[p, t] * U**(T-1-t)``, the first action most significant).
+        G: ``[U**T]`` expected free energy of each policy.
+    """
+
+    policies: np.ndarray
+    G: np.ndarray
+
+
+def enumeration_bytes(num_states: int, num_obs: int, num_actions: int, horizon: int) -> float:
+    """Bytes the enumeration of ``U**T`` policies holds at its peak (an estimate; ``inf`` past 2**1000).
+
+    Counted: the last level's beliefs ``[U**T, S]`` and the level before ``[U**(T-1), S]``, the predicted
+    outcomes ``[U**T, O]`` with one temporary of the same size (the entropy term), the policies ``[U**T, T]``
+    and ``G`` (old and new), all 8-byte numbers.
+    """
+    if horizon * math.log2(max(num_actions, 2)) > 1000:
+        return math.inf
+    n = num_actions**horizon
+    prev = num_actions ** (horizon - 1)
+    return float(8 * (n * num_states + prev * num_states + 2 * n * num_obs + n * horizon + 2 * n))
+
+
+def _policy_count(U: int, T: int) -> str:
+    """``U**T`` written out when short, else as a power of ten."""
+    if T * math.log10(max(U, 2)) < 30:
+        return f"{U}**{T} = {U**T:,}"
+    return f"{U}**{T} (about 10^{T * math.log10(U):.0f})"
+
+
+def check_enumeration_fits(
+    num_states: int, num_obs: int, num_actions: int, horizon: int, *, memory_limit: float | None, force: bool
+) -> None:
+    """Raise :class:`IntractableError` (field ``horizon``), naming the policy count and the memory estimate, when
+    enumerating ``num_actions**horizon`` policies would need more than ``memory_limit`` (unless ``force``)."""
+    limit = resolve_memory_limit(memory_limit)
+    need = enumeration_bytes(num_states, num_obs, num_actions, horizon)
+    if need > limit and not force:
+        size = "more memory than any machine has" if math.isinf(need) else f"about {format_bytes(need)}"
+        raise IntractableError(
+            "horizon",
+            f"classical active inference at horizon {horizon} enumerates {_policy_count(num_actions, horizon)} "
+            f"policies and needs {size}, more than the limit of {format_bytes(limit)}; use a shorter "
+            "horizon, DPEFE (dp_efe), a larger memory_limit, or force=True to enumerate anyway",
+        )
+
+
+def dense_model(model: GenerativeModel, planner: str) -> tuple[np.ndarray | None, np.ndarray]:
+    """``(A, B)`` of one unbatched model as dense arrays (``A`` None for ``A = I``), for the forward planners."""
+    if model.batch_shape:
+        raise ModelError("model", f"{planner} plans for one model; got batch axes {model.batch_shape}")
+    A = None if isinstance(model.A, FullyObserved) else model.dense_A()
+    return A, model.dense_B()
+
+
+def check_belief(qs: object, num_states: int) -> np.ndarray:
+    """A belief ``qs [S]``: a distribution over the model's states."""
+    qs_ = checks.distribution("qs", qs, ndim=1)
+    if qs_.shape != (num_states,):
+        raise ModelError("qs", f"expected a belief [S] over the {num_states} states, got shape {qs_.shape}")
+    return qs_
+
+
+def caif_efe(
+    A: object,
+    B: object = None,
+    C: object = None,
+    qs: object = None,
+    horizon: int | None = None,
+    *,
+    ambiguity: bool = True,
+    memory_limit: float | None = None,
+    force: bool = False,
+    log_C: object = None,
+) -> PolicyEFE:
+    """Expected free energy of every policy of ``horizon`` actions (eq:EFE_CAI_eqn).
+
+    Called as ``caif_efe(A, B, C, qs, T)`` on arrays or ``caif_efe(model, qs, T)`` on a
+    :class:`~dpefe.GenerativeModel`.
+
+    Args:
+        A: ``[O, S]`` likelihood ``P(o | s)`` (or :class:`~dpefe.FullyObserved`, a sparse matrix); or the model.
+        B: ``[S, S, U]`` transitions ``B[s', s, u]`` (or sparse slices, a :class:`~dpefe.Dirichlet` state).
+        C: ``[O]`` preference over observations; zeros are allowed (logs are floored).
+        qs: ``[S]`` current belief over states.
+        horizon: ``T >= 1``, the policy length.
+        ambiguity: include the expected-ambiguity term ``E_Q(s_t) H[A[:, s_t]]``.
+        memory_limit: bytes the enumeration may use; default half of the memory available now.
+        force: enumerate even when the estimate exceeds ``memory_limit``.
+        log_C: instead of ``C``, its logarithm ``[O]``.
+
+    Returns:
+        A :class:`PolicyEFE` ``(policies [U**T, T], G [U**T])``.
+
+    Raises:
+        ModelError: for arrays of the wrong shape, with NaN/inf or negative entries, or not normalised.
+        ConfigError: for a horizon below 1 or a bad ``memory_limit``.
+        IntractableError: (field ``horizon``) when the enumeration would need more than ``memory_limit``.
+    """
+    model, args = model_and_args(A, (B, C), {"qs": qs, "horizon": horizon}, planner="caif_efe", log_C=log_C)
+    T = checks.horizon(args["horizon"])
+    A_, B_ = dense_model(model, "caif_efe")
+    qs_ = check_belief(args["qs"], model.num_states)
+    log_c = preferences(model, "caif_efe")
+    check_enumeration_fits(
+        model.num_states, model.num_obs, model.num_actions, T, memory_limit=memory_limit, force=force
+    )
+    return enumerate_policies(A_, B_, log_c, qs_, T, ambiguity=checks.flag("ambiguity", ambiguity))
+
+
+def enumerate_policies(
+    A: np.ndarray | None, B: np.ndarray, log_c: np.ndarray, qs: np.ndarray, T: int, *, ambiguity: bool
+) -> PolicyEFE:
+    """:func:`caif_efe` on checked arrays: ``A [O, S]`` (None for ``A = I``), ``B [S, S, U]``, ``log_c [O]``."""
+    S, U = B.shape[1], B.shape[2]
+    # step[s, u * S + s'] = B[s', s, u]: one matmul moves every prefix belief through every action, and the
+    # row of the result for prefix p and action u is p * U + u (lexicographic order, first action most
+    # significant).
+    step = np.ascontiguousarray(B.transpose(1, 2, 0).reshape(S, U * S))
+    h_a = None if not ambiguity or A is None else entropy(A, axis=0)
+    beliefs = qs[None, :]  # [U**t, S]
+    G = np.zeros(1)
+    for _ in range(T):
+        beliefs = (beliefs @ step).reshape(-1, S)
+        G = np.repeat(G, U) + state_efe(beliefs, A, log_c, h_A=h_a)  # risk + ambiguity of Q(s_t | pi)
+    policies = np.ascontiguousarray(np.indices((U,) * T, dtype=np.intp).reshape(T, -1).T)
+    return PolicyEFE(policies, G)
+
+
+def policy_posterior(G: np.ndarray, *, gamma: float = 1.0, log_prior: np.ndarray | None = None) -> np.ndarray:
+    """Posterior over policies ``Q(pi) = softmax(-gamma * G + log_prior)`` along the last axis.
+
+    Args:
+        G: ``[..., P]`` expected free energy of each policy (from :func:`caif_efe`).
+        gamma: policy precision, ``>= 0``.
+        log_prior: ``[..., P]`` log prior over policies (e.g. ``log E``); None for a flat prior.
+    Returns:
+        ``[..., P]``, summing to 1 along the last axis.
+    """
+    gamma = checks.precision("gamma", gamma)
+    G_ = np.asarray(G, dtype=float)
+    if G_.ndim < 1 or not np.all(np.isfinite(G_)):
+        raise ModelError("G", f"expected a finite array [..., P], got shape {G_.shape}")
+    logits = -gamma * G_
+    if log_prior is not None:
+        lp = np.asarray(log_prior, dtype=float)
+        if lp.shape[-1:] != G_.shape[-1:] or np.any(np.isnan(lp)) or np.any(lp == np.inf):
+            raise ModelError("log_prior", f"expected [..., {G_.shape[-1]}] values < +inf, got shape {lp.shape}")
+        logits = logits + lp
+    return softmax(logits, axis=-1)
+
+
+def first_action_marginal(policies: np.ndarray, q_pi: np.ndarray, num_actions: int) -> np.ndarray:
+    """Probability of each first action: ``P(u) = sum_{pi : pi_1 = u} Q(pi)``.
+
+    Args:
+        policies: ``[P, T]`` ints (from :func:`caif_efe`).
+        q_pi: ``[P]`` posterior over policies.
+        num_actions: ``U``.
+    Returns:
+        ``[U]``.
+    """
+    policies = np.asarray(policies)
+    q_pi = np.asarray(q_pi, dtype=float)
+    U = checks.whole_number("num_actions", num_actions, low=1)
+    if policies.ndim != 2 or policies.shape[1] < 1 or not np.issubdtype(policies.dtype, np.integer):
+        raise ModelError("policies", f"expected an int array [P, T] with T >= 1, got {policies.dtype} {policies.shape}")
+    if policies.size and (policies.min() < 0 or policies.max() >= U):
+        raise ModelError("policies", f"actions must lie in 0..{U - 1}")
+    if q_pi.shape != (policies.shape[0],):
+        raise ModelError("q_pi", f"expected shape [{policies.shape[0]}] (one per policy), got {q_pi.shape}")
+    return np.bincount(policies[:, 0], weights=q_pi, minlength=U)

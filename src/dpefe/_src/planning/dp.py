@@ -1,0 +1,266 @@
+"""DPEFE: expected free energy by backward induction (the paper's section 5, Algorithm 2).
+
+With ``risk[u, s] = KL(A @ B[:, s, u] || C)`` and ``amb[u, s] = sum_s' B[s', s, u] H(A[:, s'])``
+(eq:efeeqnpomdp, eq:Eq.obs)::
+
+    G[T-1, u, s] = risk[u, s] + amb[u, s]
+    Q_k(u | s)   = softmax_u(-gamma * G[k, :, s])                                     (eq:actdist)
+    G[k, u, s]   = risk[u, s] + amb[u, s]
+                   + sum_s' B[s', s, u] * sum_u' Q_{k+1}(u' | s') * G[k+1, u', s']    (eq:eq.rec.pl)
+
+``G[0]`` is the first decision of a horizon-``T`` plan and ``G[T-1]`` the last.
+
+A plan is prepared (the transition operator and the immediate term ``G[T-1]``), then solved by the recursion.
+Two operators give ``v -> sum_s' B[s', s, u] v[s']``:
+
+- dense products, ``O(U S^2)`` per step;
+- a column table (:mod:`dpefe._src.tables`), ``O(U S + nnz)`` per step, compiled: the form of known sparse
+  dynamics, of ``B`` learned from a flat Dirichlet prior (a background plus the counted entries), and of a dense
+  ``B`` whose columns are their minimum plus a sparse residual (found automatically, ``exploit_structure``).
+
+So a plan costs ``O(T U (S + nnz))`` with the paper's sparse dynamics, against ``O(S U^T)`` for policy
+enumeration. In a batch, each run takes the operator its own ``B`` calls for, so a run's numbers never depend on
+its batch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .. import checks
+from ..efe import column_efe
+from ..errors import ConfigError, ModelError
+from ..model import Dirichlet, GenerativeModel
+from ..tables import ColumnTable
+from .inputs import SharedLikelihood, model_and_args, preferences, shared_likelihood
+
+__all__ = ["dp_efe", "efe_at_belief", "TablePlanner", "backward_recursion", "SPARSE_SHARE", "SPARSE_MIN_STATES"]
+
+#: A dense ``B`` is planned as a table when at most this share of each column's entries exceed its minimum ...
+SPARSE_SHARE = 0.2
+#: ... and it has at least this many states (below, dense products are as fast).
+SPARSE_MIN_STATES = 64
+#: Dense plans are made this many bytes of ``B`` at a time.
+_CHUNK_BYTES = 2**26
+
+
+def dp_efe(
+    A: object,
+    B: object = None,
+    C: object = None,
+    horizon: int | None = None,
+    *,
+    gamma: float = 1.0,
+    ambiguity: bool = True,
+    log_C: object = None,
+    exploit_structure: bool = True,
+) -> np.ndarray:
+    """Expected free energy of every action in every state, for every decision of a horizon-``T`` plan.
+
+    Called as ``dp_efe(A, B, C, T)`` on arrays or ``dp_efe(model, T)`` on a :class:`~dpefe.GenerativeModel`.
+
+    Args:
+        A: ``[..., O, S]`` likelihood, a scipy sparse ``[O, S]`` matrix or :class:`~dpefe.FullyObserved`; or the
+            model.
+        B: ``[..., S, S, U]`` transitions ``B[s', s, u]``, a list of ``U`` scipy sparse ``[S, S]`` slices, or a
+            :class:`~dpefe.Dirichlet` state (planned on its mean).
+        C: ``[..., O]`` preference over observations; zeros are allowed (logs are floored).
+        horizon: ``T >= 1``, the number of decisions planned.
+        gamma: precision of the action distribution inside the plan, ``Q_k(u | s) = softmax(-gamma G[k, :, s])``.
+        ambiguity: include the expected-ambiguity term (the paper's derivation drops it; with ``A = I`` it is 0).
+        log_C: instead of ``C``, its logarithm ``[..., O]`` (e.g. pymdp's unnormalised log-preferences).
+        exploit_structure: plan a dense ``B`` whose residual is sparse as a table (default); False multiplies
+            densely. Both give the same ``G`` up to rounding.
+
+    Returns:
+        ``G`` of shape ``[..., T, U, S]``; ``G[..., 0, :, :]`` is the first decision.
+
+    Raises:
+        ModelError: for arrays of the wrong shape, with NaN/inf or negative entries, or not normalised.
+        ConfigError: for a horizon below 1 or a negative ``gamma``.
+    """
+    model, args = model_and_args(A, (B, C), {"horizon": horizon}, planner="dp_efe", log_C=log_C)
+    T = checks.horizon(args["horizon"])
+    gamma = checks.precision("gamma", gamma)
+    log_c = preferences(model, "dp_efe")
+    ambiguity = checks.flag("ambiguity", ambiguity)
+    batch = np.broadcast_shapes(model.batch_shape, log_c.shape[:-1])
+    R = int(np.prod(batch, dtype=np.int64))
+    G = np.empty((R, T, model.num_actions, model.num_states))
+    lc = np.ascontiguousarray(np.broadcast_to(log_c, batch + log_c.shape[-1:]).reshape(R, -1))
+    for rows, plan in _plans(model, batch, exploit_structure):
+        plan(rows, lc[rows], T, gamma, ambiguity, G)
+    return G.reshape(batch + G.shape[1:])
+
+
+Plan = Callable[[np.ndarray, np.ndarray, int, float, bool, np.ndarray], None]
+
+
+def _plans(model: GenerativeModel, batch: tuple[int, ...], exploit_structure: bool) -> list[tuple[np.ndarray, Plan]]:
+    """Prepare the operator of every run: ``[(rows, plan)]``, ``plan(rows, log_C, T, gamma, ambiguity, G)``."""
+    R = int(np.prod(batch, dtype=np.int64))
+    likelihood = shared_likelihood(model.A, model.num_states)
+    B = model.B
+    if isinstance(B, Dirichlet):
+        B = B.table if B.sparse else B.mean()
+    if isinstance(B, ColumnTable) and likelihood is not None:
+        return [(np.arange(R), TablePlanner(B, likelihood).plan)]
+    dense_B = model.dense_B() if isinstance(B, ColumnTable) else B
+    own_B = dense_B[None] if dense_B.ndim == 3 else _per_run(dense_B, batch, 3)  # [1 or R, S, S, U]
+    A = None if likelihood is not None and likelihood.kind == 0 else model.dense_A()
+    if A is not None and A.ndim > 2:
+        A = _per_run(A, batch, 2)
+    dense = _DensePlanner(A, np.broadcast_to(own_B, (R, *own_B.shape[1:])))
+    if not exploit_structure or likelihood is None or model.num_states < SPARSE_MIN_STATES:
+        return [(np.arange(R), dense.plan)]
+    structured = _residual_share(own_B) <= SPARSE_SHARE  # [R] or [1] for a B shared by every run
+    if own_B.shape[0] == 1:
+        if not structured[0]:
+            return [(np.arange(R), dense.plan)]
+        return [(np.arange(R), TablePlanner(ColumnTable.from_dense(own_B, background=True), likelihood).plan)]
+    plans = []
+    if structured.any():
+        rows = np.flatnonzero(structured)
+        table = ColumnTable.from_dense(own_B[rows], background=True)
+        plans.append((rows, _with_table_rows(TablePlanner(table, likelihood), rows)))
+    if not structured.all():
+        plans.append((np.flatnonzero(~structured), dense.plan))
+    return plans
+
+
+def _per_run(x: np.ndarray, batch: tuple[int, ...], ndim: int) -> np.ndarray:
+    """``x [..., *model axes]`` broadcast to ``batch`` and flattened to one run axis: ``[R, *model axes]``."""
+    tail = x.shape[x.ndim - ndim :]
+    return np.broadcast_to(x, batch + tail).reshape(-1, *tail)
+
+
+def _residual_share(B: np.ndarray) -> np.ndarray:
+    """Share of each run's entries of ``B [R, S, S, U]`` above their column's minimum: ``[R]``."""
+    return np.count_nonzero(B > B.min(axis=1, keepdims=True), axis=(1, 2, 3)) / B[0].size
+
+
+def _with_table_rows(planner: TablePlanner, rows: np.ndarray) -> Plan:
+    """A plan of ``planner`` whose table holds only the runs ``rows`` (in order)."""
+    position = np.empty(rows.max() + 1, dtype=np.int64)
+    position[rows] = np.arange(rows.size)
+
+    def plan(rows_, log_c, T, gamma, ambiguity, G):
+        planner.plan(rows_, log_c, T, gamma, ambiguity, G, table_rows=position[rows_])
+
+    return plan
+
+
+class TablePlanner:
+    """DPEFE on a column table of transitions (:mod:`dpefe._src.kernels.plan`), with a likelihood shared by every
+    run. An agent keeps one and plans its stale runs with it, in place."""
+
+    def __init__(self, table: ColumnTable, likelihood: SharedLikelihood) -> None:
+        if len(table.cols) != 2:
+            raise ModelError("B", f"a transition table has columns (S, U), got {table.cols}")
+        from ..kernels.plan import backward_induction, immediate_efe
+
+        self.table = table
+        self.likelihood = likelihood
+        self._immediate = immediate_efe
+        self._backward = backward_induction
+
+    def plan(
+        self,
+        rows: np.ndarray,
+        log_c: np.ndarray,
+        T: int,
+        gamma: float,
+        ambiguity: bool,
+        G: np.ndarray,
+        *,
+        table_rows: np.ndarray | None = None,
+    ) -> None:
+        """Write the plans of runs ``rows`` (``log_c [k, O]``) to ``G[rows]`` ``[., T, U, S]``.
+
+        ``table_rows`` names each run's matrix in the table (default: ``rows``, or 0 for a shared table).
+        """
+        t, lik = self.table, self.likelihood
+        if table_rows is None:
+            table_rows = np.zeros(rows.size, dtype=np.int64) if t.runs == 1 else rows
+        arrays = (t.base, t.total, t.fill, t.idx, t.val)
+        table_rows = np.ascontiguousarray(table_rows, dtype=np.int64)
+        immediate = np.empty((rows.size, *t.cols[::-1]))
+        lc = np.ascontiguousarray(log_c, dtype=float)
+        self._immediate(arrays, table_rows, lc, lik.kind, lik.csc, lik.h, bool(ambiguity), immediate)
+        self._backward(arrays, table_rows, immediate, int(T), float(gamma), G, np.asarray(rows, dtype=np.int64))
+
+
+class _DensePlanner:
+    """DPEFE by dense products: ``A [O, S]`` (None for ``A = I``) or ``[R, O, S]``, ``B [R, S, S, U]``."""
+
+    def __init__(self, A: np.ndarray | None, B: np.ndarray) -> None:
+        self.A = A
+        self.B = B
+
+    def plan(self, rows, log_c, T, gamma, ambiguity, G) -> None:
+        S, U = self.B.shape[-2:]
+        chunk = max(1, _CHUNK_BYTES // (8 * S * S * U))  # runs planned together: bounded temporaries
+        for i in range(0, rows.size, chunk):
+            part = rows[i : i + chunk]
+            B = self.B[part]
+            A = self.A if self.A is None or self.A.ndim == 2 else self.A[part]
+            step = np.ascontiguousarray(np.moveaxis(B, -1, -3).swapaxes(-1, -2))  # [k, U, S, S']
+
+            def expected_next(v: np.ndarray, step=step) -> np.ndarray:  # sum_s' B[s', s, u] v[s']: [k, U, S]
+                return (step @ v[:, None, :, None])[..., 0]
+
+            immediate = column_efe(A, B, log_c[i : i + chunk], ambiguity=ambiguity)
+            G[part] = backward_recursion(expected_next, immediate, T, gamma)
+
+
+def backward_recursion(
+    expected_next: Callable[[np.ndarray], np.ndarray], immediate: np.ndarray, T: int, gamma: float
+) -> np.ndarray:
+    """eq:eq.rec.pl: ``G[T-1] = immediate``; ``G[k] = immediate + expected_next(V_{k+1})`` with
+    ``V_{k+1}[s] = sum_u softmax(-gamma G[k+1, :, s])[u] G[k+1, u, s]``.
+
+    Args:
+        expected_next: ``v [..., S] -> sum_s' B[s', s, u] v[s']`` ``[..., U, S]``.
+        immediate: ``[..., U, S]`` risk plus ambiguity of every column.
+    Returns:
+        ``G [..., T, U, S]``.
+    """
+    G = np.empty(immediate.shape[:-2] + (T,) + immediate.shape[-2:])
+    G[..., T - 1, :, :] = immediate
+    for k in range(T - 2, -1, -1):
+        G[..., k, :, :] = immediate + expected_next(_expected_value(G[..., k + 1, :, :], gamma))
+    return G
+
+
+def _expected_value(g: np.ndarray, gamma: float) -> np.ndarray:
+    """``sum_u softmax(-gamma g)[u] g[u]`` over the action axis of ``g [..., U, S]``: ``[..., S]``."""
+    w = np.exp(-gamma * (g - g.min(axis=-2, keepdims=True)))
+    return np.sum(w * g, axis=-2) / np.sum(w, axis=-2)
+
+
+def efe_at_belief(G: np.ndarray, qs: np.ndarray, step: int | np.ndarray) -> np.ndarray:
+    """Expected free energy of each action under a belief: ``sum_s qs[s] G[k, u, s]`` (eq:action_sampling).
+
+    Args:
+        G: ``[..., T, U, S]`` from :func:`dp_efe`.
+        qs: ``[..., S]`` belief over states (a distribution).
+        step: decision index ``k`` in ``0..T-1`` (an int, or ``[...]`` ints, one per batch row).
+    Returns:
+        ``[..., U]``.
+    """
+    G = np.asarray(G, dtype=float)
+    if G.ndim < 3:
+        raise ModelError("G", f"expected [..., T, U, S] from dp_efe, got shape {G.shape}")
+    T, S = G.shape[-3], G.shape[-1]
+    qs = checks.distribution("qs", qs, ndim=1)
+    if qs.shape[-1] != S:
+        raise ModelError("qs", f"has {qs.shape[-1]} states but G has {S}")
+    if isinstance(step, np.ndarray) and step.ndim > 0:
+        if not np.issubdtype(step.dtype, np.integer) or step.min() < 0 or step.max() >= T:
+            raise ConfigError("step", f"expected decision indices in 0..{T - 1}")
+        g_k = np.take_along_axis(G, step[..., None, None, None], axis=-3)[..., 0, :, :]
+    else:
+        g_k = G[..., checks.whole_number("step", step, high=T - 1), :, :]
+    return np.einsum("...us,...s->...u", g_k, qs)

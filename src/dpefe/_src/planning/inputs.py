@@ -1,0 +1,81 @@
+"""What the planners share about their inputs: the model, given as a :class:`GenerativeModel` or as arrays, and
+the likelihood in the forms the compiled kernels read."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import ConfigError, ModelError
+from ..maths import entropy
+from ..model import Dirichlet, FullyObserved, GenerativeModel
+
+__all__ = ["model_and_args", "SharedLikelihood", "shared_likelihood", "preferences"]
+
+
+def model_and_args(
+    first: object, shifted: tuple, named: dict[str, object], *, planner: str, log_C: object | None = None
+) -> tuple[GenerativeModel, dict[str, object]]:
+    """The model and the remaining arguments of a planner called either way:
+
+    - on arrays, ``planner(A, B, C, *named)``: ``first`` is ``A`` and ``shifted`` holds ``(B, C)``;
+    - on a model, ``planner(model, *named)``: ``shifted`` then holds the first of the named arguments, given
+      positionally; those given by keyword stay in ``named``.
+    """
+    if isinstance(first, GenerativeModel):
+        if log_C is not None:
+            raise ConfigError("log_C", f"{planner}: the model carries its preferences; give log_C to the model")
+        positional = [x for x in shifted if x is not None]
+        out = {}
+        for name, value in named.items():
+            if value is None and positional:
+                value = positional.pop(0)
+            out[name] = value
+        if positional:
+            raise ConfigError("arguments", f"{planner}(model, ...) takes {', '.join(named)} after the model")
+        return first, out
+    B, C = shifted
+    if B is None:
+        raise ModelError("B", f"{planner} needs the transitions B (or a GenerativeModel as its first argument)")
+    return GenerativeModel.create(first, B, C, log_C=log_C), dict(named)
+
+
+class SharedLikelihood(NamedTuple):
+    """A likelihood shared by every run, as the kernels read it: ``kind`` 0 for ``A = I`` (``csc`` unused), 1 for
+    a known ``A`` as ``csc = (indptr, indices, data, row sums)``; ``h`` is ``H(A[:, s])`` ``[S]``."""
+
+    kind: int
+    csc: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    h: np.ndarray
+
+
+def shared_likelihood(A: object, num_states: int) -> SharedLikelihood | None:
+    """``A`` as a :class:`SharedLikelihood`, or None when it differs between runs (batched or learned)."""
+    if isinstance(A, FullyObserved):
+        empty = np.zeros(1, dtype=np.int64)
+        return SharedLikelihood(0, (empty, empty, np.zeros(1), np.zeros(1)), np.zeros(num_states))
+    if isinstance(A, Dirichlet) or (isinstance(A, np.ndarray) and A.ndim != 2):
+        return None
+    csc = sp.csc_array(A)
+    csc.sum_duplicates()
+    rsum = np.asarray(csc.sum(axis=1)).ravel()
+    h = entropy(A, axis=0) if isinstance(A, np.ndarray) else _sparse_entropy(csc)
+    arrays = (csc.indptr.astype(np.int64), csc.indices.astype(np.int64), csc.data.astype(float), rsum)
+    return SharedLikelihood(1, arrays, h)
+
+
+def _sparse_entropy(csc: sp.csc_array) -> np.ndarray:
+    """``H(A[:, s])`` of a sparse CSC matrix, in ``O(nnz)``."""
+    d = csc.data
+    terms = -np.where(d > 0, d * np.log(np.where(d > 0, d, 1.0)), 0.0)
+    col = np.repeat(np.arange(csc.shape[1]), np.diff(csc.indptr))
+    return np.bincount(col, weights=terms, minlength=csc.shape[1])
+
+
+def preferences(model: GenerativeModel, planner: str) -> np.ndarray:
+    """``log C`` of ``model``, which a planner needs."""
+    if model.log_C is None:
+        raise ModelError("C", f"{planner} needs a preference: give C (a distribution) or log_C")
+    return model.log_C

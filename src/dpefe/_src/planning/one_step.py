@@ -1,0 +1,34 @@
+"""One-step expected free energy at a belief: the planning of AIF (T = 1).
+
+For a belief ``qs`` and each action ``u``: ``qs_u = B[:, :, u] @ qs``, ``qo_u = A @ qs_u`` and
+``G(u) = KL(qo_u || C) + qs_u @ H(A)`` (eq:EFE_CAI_eqn and eq:SIAF_equation_3 with ``T = 1``). Classical and
+sophisticated inference give exactly this at ``T = 1``; DPEFE's ``sum_s qs[s] G[0, u, s]`` agrees with it when
+the belief is a point mass (a fully observed state) and bounds its risk from above otherwise (KL is convex).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..efe import state_efe
+from ..maths import entropy
+from .classical import check_belief, dense_model
+from .inputs import model_and_args, preferences
+
+__all__ = ["one_step_efe"]
+
+
+def one_step_efe(
+    A: object, B: object = None, C: object = None, qs: object = None, *, ambiguity: bool = True, log_C: object = None
+) -> np.ndarray:
+    """``G(u) = KL(A @ B[:, :, u] @ qs || C) + (B[:, :, u] @ qs) @ H(A)`` for every action: ``[U]``.
+
+    Called as ``one_step_efe(A, B, C, qs)`` on arrays or ``one_step_efe(model, qs)`` on a
+    :class:`~dpefe.GenerativeModel`; the arrays are those of :func:`~dpefe.caif_efe`.
+    """
+    model, args = model_and_args(A, (B, C), {"qs": qs}, planner="one_step_efe", log_C=log_C)
+    A_, B_ = dense_model(model, "one_step_efe")
+    qs_ = check_belief(args["qs"], model.num_states)
+    qs_next = np.einsum("tsu,s->ut", B_, qs_)  # [U, S]
+    h = entropy(A_, axis=0) if ambiguity and A_ is not None else None
+    return state_efe(qs_next, A_, preferences(model, "one_step_efe"), h_A=h)

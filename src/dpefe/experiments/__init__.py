@@ -1,1 +1,0 @@
-"""Experiments: configurations, the runner, the results store."""

@@ -1,1 +1,0 @@
-"""Planning schemes: DPEFE (backward induction), sophisticated inference, classical active inference."""
