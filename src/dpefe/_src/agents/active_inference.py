@@ -125,6 +125,7 @@ class ActiveInferenceAgent(Agent):
             refresh_each_step=cfg.refresh is Refresh.STEP,
             lr=cfg.learning_rate,
             tol=cfg.belief_tolerance,
+            auto=self.auto_engine,
         )
         self.learns_goal = model.log_C is None
         log_C = np.full(self.num_obs, -np.log(self.num_obs)) if model.log_C is None else model.log_C

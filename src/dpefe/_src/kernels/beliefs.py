@@ -31,14 +31,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .efe import ambiguity, likelihood_stats, risk_csc, risk_identity
+from .efe import ambiguity, risk_csc, risk_identity
 
 __all__ = ["observe", "reset", "one_step_efe", "plan_efe", "table_change", "LOG_FLOOR"]
 
 LOG_FLOOR = 1e-16
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _predict(n, u, qs, supp, nsupp, bg, table, r, acc, mark, touched):  # pragma: no cover - compiled
     """``prior = B[:, :, u] @ qs[n]`` as ``bgP + acc`` at ``touched[:nt]``: returns ``(bgP, nt)``."""
     base, total, fill, idx, val = table
@@ -63,7 +63,7 @@ def _predict(n, u, qs, supp, nsupp, bg, table, r, acc, mark, touched):  # pragma
     return bgp, nt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol):  # pragma: no cover
     """The observation update of a prediction ``(bgp, acc at touched[:nt])`` with observation ``o``.
 
@@ -95,7 +95,7 @@ def _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, to
     return nt, (background if background > tol and nt < S else 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _missing_slots(c_fill, c_idx, keep, post_states):  # pragma: no cover - compiled
     """How many of ``post_states[:keep]`` have no slot in a column (``c_fill`` slots ``c_idx``)."""
     missing = 0
@@ -111,7 +111,7 @@ def _missing_slots(c_fill, c_idx, keep, post_states):  # pragma: no cover - comp
     return missing
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _learn_column(counts, n, s, u, weight, post_bg, keep, post_states, post_vals, S, inc):  # pragma: no cover
     """``b[:, s, u] += weight * post`` in place; returns the largest change of the column's mean."""
     base, total, fill, idx, val = counts
@@ -209,7 +209,7 @@ def observe(
     return -1, 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states):  # pragma: no cover - compiled
     """The slots per column the count update of run ``n`` needs (at least the table's width)."""
     fill, idx = counts[2], counts[3]
@@ -224,7 +224,7 @@ def _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states):  # prag
     return need
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals):  # pragma: no cover - compiled
     S = qs.shape[1]
     if bg[n] > 0.0 or post_bg > 0.0:
@@ -251,7 +251,7 @@ def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, out)
     S = qs.shape[1]
     U = model[0].shape[2]
     shared = model[0].shape[0] == 1
-    indptr, indices, data, rsum = a_csc
+    rsum = a_csc[3]
     O = lc.shape[1]
     acc = np.zeros(S)
     mark = np.zeros(S, dtype=np.int8)
@@ -260,14 +260,12 @@ def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, out)
     q = np.zeros(O)
     omark = np.zeros(O, dtype=np.int8)
     otouched = np.zeros(O, dtype=np.int64)
-    stats = likelihood_stats(rsum)
     sum_h = h.sum()
     for i in range(rows.size):
         n = rows[i]
         lci = lc[n]
         sum_lc = lci.sum()
-        if a_kind == 1:
-            stats[2] = np.dot(rsum, lci)
+        r_lc = np.dot(rsum, lci) if a_kind == 1 else 0.0
         for u in range(U):
             bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, 0 if shared else n, acc, mark, touched)
             for j in range(nt):
@@ -278,7 +276,7 @@ def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, out)
             if a_kind == 0:
                 g = risk_identity(bgp, touched, vals, nt, 1.0, S, lci, sum_lc)
             else:
-                g = risk_csc(bgp, touched, vals, nt, 1.0, indptr, indices, data, rsum, lci, stats, q, omark, otouched)
+                g = risk_csc(bgp, touched, vals, nt, 1.0, a_csc, lci, r_lc, q, omark, otouched)
             if with_ambiguity:
                 g += ambiguity(bgp, touched, vals, nt, 1.0, h, sum_h)
             out[i, u] = g

@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
-__all__ = ["xlogx", "likelihood_stats", "risk_identity", "risk_csc", "ambiguity"]
+__all__ = ["xlogx", "risk_identity", "risk_csc", "ambiguity"]
 
 
 @njit(cache=True, inline="always")
@@ -30,17 +29,7 @@ def xlogx(x):  # pragma: no cover - compiled
     return x * math.log(x) if x > 0.0 else 0.0
 
 
-@njit(cache=True)
-def likelihood_stats(rsum):  # pragma: no cover - compiled
-    """``[sum(r), sum f(r), 0]`` for the row sums ``r = A @ 1``; the caller sets the last to ``r . log C``."""
-    stats = np.zeros(3)
-    for o in range(rsum.size):
-        stats[0] += rsum[o]
-        stats[1] += xlogx(rsum[o])
-    return stats
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def risk_identity(x0, idx, val, n, scale, S, lc, sum_lc):  # pragma: no cover - compiled
     """``KL(p || C)`` for ``A = I`` (see the module docstring); ``sum_lc = sum_o log C_o``."""
     r = 0.0
@@ -55,13 +44,15 @@ def risk_identity(x0, idx, val, n, scale, S, lc, sum_lc):  # pragma: no cover - 
     return r
 
 
-@njit(cache=True)
-def risk_csc(x0, idx, val, n, scale, indptr, indices, data, rsum, lc, stats, q, mark, touched):  # pragma: no cover
-    """``KL(A @ p || C)`` for a known ``A`` in CSC form (see the module docstring).
+@njit(cache=True, inline="always")
+def risk_csc(x0, idx, val, n, scale, a_csc, lc, r_lc, q, mark, touched):  # pragma: no cover - compiled
+    """``KL(A @ p || C)`` for a known ``A`` (see the module docstring).
 
-    ``rsum = A @ 1`` ``[O]``; ``stats = (sum(r), sum f(r), r . log C)``; ``q``, ``mark`` (``[O]``, zero) and
-    ``touched`` (``[O]``) are scratch, left zero.
+    ``a_csc = (indptr, indices, data, r, log r, [sum r, sum f(r)])`` with ``r = A @ 1`` (``log r`` 0 where
+    ``r = 0``); ``r_lc = r . log C``; ``q``, ``mark`` (``[O]``, zero) and ``touched`` (``[O]``) are scratch, left
+    zero.
     """
+    indptr, indices, data, rsum, log_r, stats = a_csc
     nt = 0
     for j in range(n):
         w = scale * val[j]
@@ -75,20 +66,23 @@ def risk_csc(x0, idx, val, n, scale, indptr, indices, data, rsum, lc, stats, q, 
             q[o] += w * data[k]
     ent = 0.0
     cross = 0.0
+    log_x0 = 0.0
     if x0 > 0.0:
-        ent = x0 * math.log(x0) * stats[0] + x0 * stats[1]
-        cross = x0 * stats[2]
+        log_x0 = math.log(x0)
+        ent = x0 * log_x0 * stats[0] + x0 * stats[1]
+        cross = x0 * r_lc
     for t in range(nt):
         o = touched[t]
         b = x0 * rsum[o]
-        ent += xlogx(b + q[o]) - xlogx(b)
+        background = b * (log_x0 + log_r[o]) if b > 0.0 else 0.0  # f(x0 r_o) without a logarithm
+        ent += xlogx(b + q[o]) - background
         cross += q[o] * lc[o]
         q[o] = 0.0
         mark[o] = 0
     return ent - cross
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def ambiguity(x0, idx, val, n, scale, h, sum_h):  # pragma: no cover - compiled
     """``sum_s p[s] H(A[:, s])`` with ``h = H(A)`` ``[S]`` and ``sum_h = sum(h)``."""
     a = x0 * sum_h

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .efe import ambiguity, likelihood_stats, risk_csc, risk_identity
+from .efe import ambiguity, risk_csc, risk_identity
 
 __all__ = ["immediate_efe", "backward_induction"]
 
@@ -25,24 +25,22 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pr
     Args:
         table: ``(base, total, fill, idx, val)`` arrays of the table.
         lc: ``[k, O]`` log-preferences of each plan.
-        a_kind: 0 for ``A = I``, 1 for a known ``A`` given as ``a_csc = (indptr, indices, data, rsum)``.
+        a_kind: 0 for ``A = I``, 1 for a known ``A`` given as ``a_csc`` (:func:`~dpefe._src.kernels.efe.risk_csc`).
         h: ``[S]`` entropy of each column of ``A`` (zeros for ``A = I``).
     """
     base, total, fill, idx, val = table
     S, U = base.shape[1], base.shape[2]
-    indptr, indices, data, rsum = a_csc
+    rsum = a_csc[3]
     O = lc.shape[1]
     q = np.zeros(O)
     mark = np.zeros(O, dtype=np.int8)
     touched = np.zeros(O, dtype=np.int64)
-    stats = likelihood_stats(rsum)
     sum_h = h.sum()
     for i in range(rows.size):
         r = rows[i]
         lci = lc[i]
         sum_lc = lci.sum()
-        if a_kind == 1:
-            stats[2] = np.dot(rsum, lci)
+        r_lc = np.dot(rsum, lci) if a_kind == 1 else 0.0
         for s in range(S):
             for u in range(U):
                 inv = 1.0 / total[r, s, u]
@@ -53,7 +51,7 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pr
                 if a_kind == 0:
                     g = risk_identity(x0, ids, vs, n, inv, S, lci, sum_lc)
                 else:
-                    g = risk_csc(x0, ids, vs, n, inv, indptr, indices, data, rsum, lci, stats, q, mark, touched)
+                    g = risk_csc(x0, ids, vs, n, inv, a_csc, lci, r_lc, q, mark, touched)
                 if with_ambiguity:
                     g += ambiguity(x0, ids, vs, n, inv, h, sum_h)
                 out[i, u, s] = g

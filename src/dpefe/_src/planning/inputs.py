@@ -44,10 +44,11 @@ def model_and_args(
 
 class SharedLikelihood(NamedTuple):
     """A likelihood shared by every run, as the kernels read it: ``kind`` 0 for ``A = I`` (``csc`` unused), 1 for
-    a known ``A`` as ``csc = (indptr, indices, data, row sums)``; ``h`` is ``H(A[:, s])`` ``[S]``."""
+    a known ``A`` as ``csc = (indptr, indices, data, r, log r, [sum r, sum r log r])`` with the row sums
+    ``r = A @ 1``; ``h`` is ``H(A[:, s])`` ``[S]``."""
 
     kind: int
-    csc: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+    csc: tuple[np.ndarray, ...]
     h: np.ndarray
 
 
@@ -55,14 +56,17 @@ def shared_likelihood(A: object, num_states: int) -> SharedLikelihood | None:
     """``A`` as a :class:`SharedLikelihood`, or None when it differs between runs (batched or learned)."""
     if isinstance(A, FullyObserved):
         empty = np.zeros(1, dtype=np.int64)
-        return SharedLikelihood(0, (empty, empty, np.zeros(1), np.zeros(1)), np.zeros(num_states))
+        none = np.zeros(1)
+        return SharedLikelihood(0, (empty, empty, none, none, none, np.zeros(2)), np.zeros(num_states))
     if isinstance(A, Dirichlet) or (isinstance(A, np.ndarray) and A.ndim != 2):
         return None
     csc = sp.csc_array(A)
     csc.sum_duplicates()
-    rsum = np.asarray(csc.sum(axis=1)).ravel()
+    rsum = np.asarray(csc.sum(axis=1), dtype=float).ravel()
+    log_r = np.log(np.where(rsum > 0, rsum, 1.0))
+    stats = np.array([rsum.sum(), float(np.sum(rsum * log_r))])
     h = entropy(A, axis=0) if isinstance(A, np.ndarray) else _sparse_entropy(csc)
-    arrays = (csc.indptr.astype(np.int64), csc.indices.astype(np.int64), csc.data.astype(float), rsum)
+    arrays = (csc.indptr.astype(np.int64), csc.indices.astype(np.int64), csc.data.astype(float), rsum, log_r, stats)
     return SharedLikelihood(1, arrays, h)
 
 
