@@ -21,6 +21,7 @@ __all__ = [
     "predict_all_actions",
     "infer_states",
     "likelihood_of",
+    "truncate",
 ]
 
 
@@ -48,16 +49,17 @@ SUPPORT_CAP = 16
 def belief_support(qs: np.ndarray, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The entries of beliefs ``qs [N, S]`` worth computing with: ``(idx [N, K], full [N])``.
 
-    With ``tol > 0``, ``idx`` holds each row's ``K = SUPPORT_CAP`` largest entries (in index order) and ``full``
-    marks the rows with more than ``K`` entries above ``tol``, which must be computed with every entry; every entry
-    left out of a row not marked is ``<= tol``. With ``tol <= 0`` (or ``S <= K``) every entry is kept. ``K`` does not
-    depend on the other rows, so a run's numbers do not depend on its batch.
+    With ``tol > 0``, ``idx`` holds ``K = SUPPORT_CAP`` entries of each row: those above ``tol`` in index order,
+    then others in index order; ``full`` marks the rows with more than ``K`` entries above ``tol``, which must be
+    computed with every entry. With ``tol <= 0`` (or ``S <= K``) every entry is kept. The choice depends on the row
+    alone (a stable order, no ties broken by a partition), so a run's numbers do not depend on its batch.
     """
     N, S = qs.shape
     if tol <= 0 or S <= SUPPORT_CAP:
         return np.broadcast_to(np.arange(S), (N, S)), np.zeros(N, dtype=bool)
-    idx = np.sort(np.argpartition(-qs, SUPPORT_CAP - 1, axis=1)[:, :SUPPORT_CAP], axis=1)
-    return idx, np.sum(qs > tol, axis=1) > SUPPORT_CAP
+    above = qs > tol
+    idx = np.argsort(~above, axis=1, kind="stable")[:, :SUPPORT_CAP]
+    return idx, np.sum(above, axis=1) > SUPPORT_CAP
 
 
 def support_groups(beliefs: Sequence[np.ndarray], tol: float):
@@ -159,3 +161,12 @@ def infer_states(
         ``[..., S]``, a distribution in every row.
     """
     return softmax(log_stable(prior) + log_stable(likelihood_of(A, obs, models)), axis=-1)
+
+
+def truncate(qs: np.ndarray, tol: float) -> np.ndarray:
+    """Beliefs ``qs [..., S]`` with every entry at or below ``tol`` set to 0 and the rest renormalised (the
+    belief tolerance of the agents; ``tol = 0`` returns ``qs`` as it is)."""
+    if tol <= 0:
+        return qs
+    kept = np.where(qs > tol, qs, 0.0)
+    return kept / kept.sum(axis=-1, keepdims=True)

@@ -55,10 +55,13 @@ def kl_divergence(p: np.ndarray, q: np.ndarray, axis: int = -1) -> np.ndarray:
 def dirichlet_mean(counts: np.ndarray, axis: int = 0) -> np.ndarray:
     """Mean of a Dirichlet distribution with concentration ``counts`` along ``axis``: ``counts / sum(counts)``.
 
-    Every sum along ``axis`` must be positive (add a small prior to counts that may be all zero).
+    Every sum along ``axis`` must be positive (add a small prior to counts that may be all zero). Each sum is taken
+    over a contiguous copy of its entries, so its rounding does not depend on the other axes (a run's mean is the
+    same alone or in a batch).
     """
     counts = np.asarray(counts, dtype=float)
-    return counts / np.sum(counts, axis=axis, keepdims=True)
+    total = np.ascontiguousarray(np.moveaxis(counts, axis, -1)).sum(axis=-1)
+    return counts / np.expand_dims(total, axis)
 
 
 def onehot(index: np.ndarray | int, size: int) -> np.ndarray:

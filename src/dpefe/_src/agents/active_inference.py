@@ -174,6 +174,10 @@ class ActiveInferenceAgent(Agent):
         """Dirichlet counts of ``B`` ``[N, S, S, U]`` (dense), or None when ``B`` is known."""
         return self.engine.b
 
+    def log_preferences(self, rows: np.ndarray) -> np.ndarray:
+        """``log C`` of every run ``[N, O]``, up to a constant per run (the rows ``rows`` are current)."""
+        return self.log_C
+
     def set_preferences(self, C: np.ndarray, rows: np.ndarray | None = None) -> None:
         """Give ``rows`` a new preference ``C [O]`` (e.g. when told where a moved goal is)."""
         rows = self.rows(rows)

@@ -18,7 +18,7 @@ import scipy.sparse as sp
 
 from ..checks import Choice
 from ..errors import ConfigError
-from ..inference import infer_states, predict_all_actions, predict_states, support_groups
+from ..inference import infer_states, predict_all_actions, predict_states, support_groups, truncate
 from ..learning import add_likelihood_counts, add_transition_counts
 from ..maths import dirichlet_mean, entropy
 from ..model import Dirichlet, FullyObserved, GenerativeModel
@@ -228,7 +228,7 @@ class DenseEngine:
         return np.array(np.broadcast_to(part.dense_counts(), (runs, *shape)), dtype=float)
 
     def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
-        qs = infer_states(prior, self.A, obs, models=rows if self.A.ndim == 3 else None)
+        qs = truncate(infer_states(prior, self.A, obs, models=rows if self.A.ndim == 3 else None), self.tol)
         if self.a is not None:
             add_likelihood_counts(self.a, rows, obs, qs, lr=self.lr)
         self.qs[rows] = qs
@@ -236,7 +236,7 @@ class DenseEngine:
     def observe(self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray) -> np.ndarray | None:
         qs_prev = self.qs[rows]
         prior = predict_states(self.B, qs_prev, actions, models=rows, tol=self.tol)
-        qs = infer_states(prior, self.A, obs, models=rows if self.A.ndim == 3 else None)
+        qs = truncate(infer_states(prior, self.A, obs, models=rows if self.A.ndim == 3 else None), self.tol)
         if self.b is not None:
             add_transition_counts(self.b, rows, qs_prev, qs, actions, lr=self.lr, tol=self.tol)
         if self.a is not None:
@@ -247,20 +247,24 @@ class DenseEngine:
         return None
 
     def _refresh_columns(self, rows, qs_prev, qs, actions) -> np.ndarray:
-        """Recompute the columns one step's counts touched: ``B[:, s, u]`` for ``s`` in the support of ``qs_prev``
-        and ``A[:, s]`` for ``s`` in the support of ``qs``; the largest change of each row's means."""
+        """Recompute the columns one step's counts touched, ``B[:, s, u]`` for ``s`` with ``qs_prev[s] > 0`` and
+        ``A[:, s]`` for ``s`` with ``qs[s] > 0``; the largest change of each row's means."""
         change = np.zeros(rows.size)
         if self.b is not None:
             for part, (cols,) in support_groups([qs_prev], self.tol):
                 r, u = rows[part, None], actions[part, None]
-                new = dirichlet_mean(self.b[r, :, cols, u], axis=-1)  # [k, K, S']
-                change[part] = np.abs(new - self.B[r, :, cols, u]).max(axis=(1, 2))
+                touched = (np.take_along_axis(qs_prev[part], cols, axis=1) > 0)[..., None]
+                old = self.B[r, :, cols, u]  # [k, K, S']
+                new = np.where(touched, dirichlet_mean(self.b[r, :, cols, u], axis=-1), old)
+                change[part] = np.abs(new - old).max(axis=(1, 2))
                 self.B[r, :, cols, u] = new
         if self.a is not None:
             for part, (cols,) in support_groups([qs], self.tol):
                 r = rows[part, None]
-                new = dirichlet_mean(self.a[r, :, cols], axis=-1)  # [k, K, O]
-                change[part] = np.maximum(change[part], np.abs(new - self.A[r, :, cols]).max(axis=(1, 2)))
+                touched = (np.take_along_axis(qs[part], cols, axis=1) > 0)[..., None]
+                old = self.A[r, :, cols]  # [k, K, O]
+                new = np.where(touched, dirichlet_mean(self.a[r, :, cols], axis=-1), old)
+                change[part] = np.maximum(change[part], np.abs(new - old).max(axis=(1, 2)))
                 self.A[r, :, cols] = new
         return change
 

@@ -181,20 +181,21 @@ def observe(
         bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, 0 if shared else n, acc, mark, touched)
         nt, post_bg = _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol)
         keep = 0
-        mass = 0.0
+        mass = (S - nt) * post_bg
         for j in range(nt):
             t = touched[j]
-            if post_bg > 0.0 or post[t] > tol:
+            v = post[t] if post[t] > tol else 0.0
+            if post_bg > 0.0 or v > 0.0:  # with a background, a candidate set to 0 must be listed
                 post_states[keep] = t
-                post_vals[keep] = post[t]
-                mass += post[t]
+                post_vals[keep] = v
+                mass += v
                 keep += 1
             acc[t] = 0.0
             aval[t] = 0.0
             mark[t] = 0
-        if post_bg == 0.0:  # the entries left out are 0 now: the kept ones carry all the mass
-            for j in range(keep):
-                post_vals[j] /= mass
+        for j in range(keep):  # the entries set to 0 leave their mass to the others
+            post_vals[j] /= mass
+        post_bg /= mass
         change[i] = 0.0
         if learn:
             need = _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states)
