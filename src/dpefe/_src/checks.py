@@ -149,7 +149,7 @@ def number_array(field: str, value: object, *, ndim: int) -> np.ndarray:
         raw = np.asarray(value)
         if np.iscomplexobj(raw):
             raise ModelError(field, "expected real numbers, got complex values")
-        arr = raw.astype(float)
+        arr = raw.astype(float, copy=False)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, ModelError):
             raise

@@ -115,6 +115,17 @@ def build_parser() -> argparse.ArgumentParser:
         "list", help="list the agents and environments", description="List the agents and environments."
     )
     lister.set_defaults(handler=_list)
+
+    bench = commands.add_parser(
+        "bench",
+        help="measure speed and memory (medians, spreads and ratios against baselines run alongside)",
+        description="Measure stepping rates, memory and planning times, printed as medians with their spread and "
+        "as ratios against baselines measured in the same run (the code is dpefe's benchmarks/).",
+    )
+    bench.add_argument("--quick", action="store_true", help="fewer steps and repeats (about a minute)")
+    bench.add_argument("sections", nargs="*", metavar="SECTION", help="stepping, memory, episodes, replan, dense, "
+                       "horizon, states, peers (default: all)")  # fmt: skip
+    bench.set_defaults(handler=_bench)
     return parser
 
 
@@ -135,6 +146,12 @@ def _list(args: argparse.Namespace) -> int:
             f"step penalty {task.step_penalty:g}, time-out {task.max_steps}"
         )
     return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from .._bench import main as bench_main
+
+    return bench_main(args=args)
 
 
 def _run(args: argparse.Namespace) -> int:

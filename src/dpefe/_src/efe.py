@@ -56,14 +56,22 @@ def _per_run(x: np.ndarray, ndim: int) -> np.ndarray:
 def column_efe(A: np.ndarray | None, B: np.ndarray, log_C: np.ndarray, *, ambiguity: bool = True) -> np.ndarray:
     """Risk plus ambiguity of every column ``B[:, s, u]``: ``[..., U, S]``, DPEFE's ``G[T-1]``.
 
+    The cross term of the risk, ``sum_o qo log C = B[:, s, u] . (A^T log C)``, and the ambiguity,
+    ``B[:, s, u] . H(A)``, are one product with ``B`` each; only ``sum_o qo log qo`` needs the outcomes ``qo``.
+
     Args:
         A: ``[..., O, S]``, or None for ``A = I``.
         B: ``[..., S, S, U]``.
         log_C: ``[..., O]``.
     """
-    Bt = np.moveaxis(B, -1, -3)  # [..., U, S', S]
-    qo = Bt if A is None else A[..., None, :, :] @ Bt  # qo[..., u, o, s]: the outcome of u from s
-    g = risk(qo, log_C[..., None, :, None], axis=-2)
-    if ambiguity and A is not None:
-        g = g + np.einsum("...jsu,...j->...us", B, entropy(A, axis=-2))
-    return g
+    if A is None:
+        entropy_part = np.sum(xlogy(B, B), axis=-3)  # [..., S, U]
+        weights = log_C
+    else:
+        qo = A[..., None, :, :] @ np.moveaxis(B, -1, -3)  # qo[..., u, o, s]: the outcome of u from s
+        entropy_part = np.swapaxes(np.sum(xlogy(qo, qo), axis=-2), -1, -2)
+        weights = np.einsum("...os,...o->...s", A, log_C)
+        if ambiguity:
+            weights = weights - entropy(A, axis=-2)
+    g = entropy_part - np.einsum("...jsu,...j->...su", B, weights)
+    return np.swapaxes(g, -1, -2)

@@ -174,6 +174,12 @@ class ActiveInferenceAgent(Agent):
         """Dirichlet counts of ``B`` ``[N, S, S, U]`` (dense), or None when ``B`` is known."""
         return self.engine.b
 
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the arrays the agent holds for its runs (engine, preferences, per-run state)."""
+        own = (self.log_C, self.t, self.total_steps, self.model_version, self._drift)
+        return self.engine.nbytes + sum(x.nbytes for x in own) + (0 if self.d is None else self.d.nbytes)
+
     def log_preferences(self, rows: np.ndarray) -> np.ndarray:
         """``log C`` of every run ``[N, O]``, up to a constant per run (the rows ``rows`` are current)."""
         return self.log_C

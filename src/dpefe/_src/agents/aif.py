@@ -150,6 +150,10 @@ class AIFT1Agent(ActiveInferenceAgent):
         out[rows] = np.log(self.c[rows])
         return out
 
+    @property
+    def nbytes(self) -> int:
+        return super().nbytes + self.c.nbytes
+
     def set_preferences(self, C: np.ndarray, rows: np.ndarray | None = None) -> None:
         raise ConfigError("C", "AIF (T = 1) learns its preference; it cannot be told one")
 

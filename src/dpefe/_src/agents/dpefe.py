@@ -198,6 +198,5 @@ class DPEFEAgent(ActiveInferenceAgent):
 
     @property
     def nbytes(self) -> int:
-        """Bytes of the arrays the agent holds (engine, plans, per-run state)."""
-        G = 0 if self._G is None else self._G.nbytes
-        return self.engine.nbytes + G + self.log_C.nbytes
+        """Bytes of the arrays the agent holds for its runs, its plans ``G [N, T, U, S]`` included."""
+        return super().nbytes + (0 if self._G is None else self._G.nbytes)

@@ -86,8 +86,11 @@ class SparseEngine:
     """Beliefs as supports and transitions as column tables, stepped by compiled kernels (module docstring)."""
 
     def __init__(self, model: GenerativeModel, runs: int, *, refresh_each_step: bool, lr: float, tol: float):
+        from numba import get_num_threads
+
         from ..kernels import beliefs, streams
 
+        self._threads = get_num_threads
         self._k = beliefs
         self.sample = streams.sample_rows
         S = model.num_states
@@ -126,20 +129,30 @@ class SparseEngine:
         self._k.reset(rows, obs, np.ascontiguousarray(prior), self.a_kind, self.a_rows, self.tol, self.belief)
 
     def observe(self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray) -> np.ndarray | None:
-        """Perceive and learn; the largest change of each row's means (None when they did not move)."""
+        """Perceive and learn; the largest change of each row's means (None when they did not move).
+
+        The rows are stepped in parallel chunks; a chunk stops at a run whose count update needs more slots per
+        column than the table has, and those runs are stepped again once the table has grown.
+        """
         learn = self.counts is not None
         counts = self.counts if learn else self.model
         change = np.zeros(rows.size)
-        start = 0
-        while True:
-            status, width = self._k.observe(
-                rows, actions, obs, self.belief, self._arrays(self.model), learn, self._arrays(counts),
-                self.lr, self.a_kind, self.a_rows, self.tol, start, change,
+        todo = np.arange(rows.size)
+        while todo.size:
+            chunks = max(1, min(todo.size, self._threads()))
+            stop = np.full(chunks, -1, dtype=np.int64)
+            need = np.zeros(chunks, dtype=np.int64)
+            self._k.observe(
+                rows, actions, obs, todo, self.belief, self._arrays(self.model), learn, self._arrays(counts),
+                self.lr, self.a_kind, self.a_rows, self.tol, change, stop, need,
             )  # fmt: skip
-            if status < 0:
-                return change if learn and self.refresh_each_step else None
-            counts.grow(max(width, 2 * counts.width))
-            start = status
+            stopped = stop >= 0
+            if not stopped.any():
+                break
+            bounds = np.arange(chunks + 1) * todo.size // chunks
+            todo = np.concatenate([todo[stop[c] : bounds[c + 1]] for c in np.flatnonzero(stopped)])
+            counts.grow(max(int(need.max()), counts.width + max(4, counts.width // 4)))
+        return change if learn and self.refresh_each_step else None
 
     def end_episode(self, rows: np.ndarray) -> np.ndarray | None:
         if self.counts is None or self.refresh_each_step:
@@ -153,7 +166,10 @@ class SparseEngine:
         out = np.empty((rows.size, self.model.cols[1]))
         lik = self.likelihood
         lc = np.ascontiguousarray(log_c, dtype=float)
-        self._k.one_step_efe(rows, self.belief, self._arrays(self.model), lc, lik.kind, lik.csc, lik.h, ambiguity, out)
+        threads = self._threads()
+        self._k.one_step_efe(
+            rows, self.belief, self._arrays(self.model), lc, lik.kind, lik.csc, lik.h, ambiguity, threads, out
+        )
         return out
 
     def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:

@@ -56,6 +56,7 @@ from dataclasses import KW_ONLY, dataclass
 from typing import NamedTuple
 
 import numpy as np
+import scipy.sparse as sp
 
 from .. import checks
 from ..checks import Choice
@@ -203,6 +204,26 @@ class GridTask:
     def variant(self) -> Variant:
         """The rules in force."""
         return Variant(self.noise.value) if self.stochastic else Variant.DETERMINISTIC
+
+    def transition_slices(self) -> list[sp.csr_array]:
+        """The true ``B`` as ``U`` sparse slices ``B[:, :, u]`` ``[S, S]``: ``O(S)`` memory, for any maze size."""
+        t = outcome_tables(self)
+        s = self.num_states
+        K = t.move_s.shape[2]
+        cols = np.repeat(np.arange(s), K)
+        return [
+            sp.csr_array((t.move_p[:, u].ravel(), (t.move_s[:, u].ravel(), cols)), shape=(s, s))
+            for u in range(NUM_ACTIONS)
+        ]
+
+    def sparse_likelihood(self) -> sp.csr_array:
+        """The true ``A [O, S]`` as a sparse matrix (see :meth:`likelihood`)."""
+        if self.variant is Variant.REFERENCE:
+            return sp.csr_array(self.likelihood())  # raises, naming the noise model
+        t = outcome_tables(self)
+        s = self.num_states
+        K = t.start_obs_s.shape[1]
+        return sp.csr_array((t.start_obs_p.ravel(), (t.start_obs_s.ravel(), np.repeat(np.arange(s), K))), shape=(s, s))
 
     def transition_matrix(self) -> np.ndarray:
         """The true ``B [S, S, U]``: ``B[s_next, s, u] = P(s_next | s, u)``; columns sum to 1 (new array)."""

@@ -29,7 +29,7 @@ background adds to the column's background count, its listed states to their slo
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .efe import ambiguity, risk_csc, risk_identity
 
@@ -149,11 +149,12 @@ def _learn_column(counts, n, s, u, weight, post_bg, keep, post_states, post_vals
     return change
 
 
-@njit(cache=True)
-def observe(
-    rows, actions, obs, belief, model, learn, counts, lr, a_kind, a_rows, tol, start, change
-):  # pragma: no cover
-    """One step of perception and learning for the runs ``rows[start:]`` (module docstring), in place.
+@njit(cache=True, parallel=True)
+def observe(rows, actions, obs, todo, belief, model, learn, counts, lr, a_kind, a_rows, tol, change, stop, need):  # noqa: E501  # pragma: no cover
+    """One step of perception and learning for the runs ``rows[todo]`` (module docstring), in place.
+
+    ``todo`` (positions into ``rows``, ``actions``, ``obs`` and ``change``) is split into ``stop.size`` chunks,
+    stepped in parallel.
 
     Args:
         belief: ``(qs, supp, nsupp, bg)``.
@@ -161,10 +162,21 @@ def observe(
             (``learn``), possibly the same arrays.
         a_kind, a_rows: the likelihood (0: ``A = I``; 1: CSR rows ``(indptr, indices, data)``).
         change: ``[k]``, set to each run's largest change of a mean.
-    Returns:
-        ``(-1, 0)`` when done, or ``(i, width)``: run ``rows[i]`` needs ``width`` slots per column; nothing of it was
-        changed, and the caller grows ``counts`` and calls again from ``i``.
+        stop, need: ``[chunks]``; a chunk that meets a run whose count update needs more slots per column than
+            ``counts`` has stops there, before changing it: ``stop`` is that run's index in ``todo`` (else -1) and
+            ``need`` the slots it needs.
     """
+    chunks = stop.size
+    for c in prange(chunks):
+        lo, hi = c * todo.size // chunks, (c + 1) * todo.size // chunks
+        stop[c], need[c] = _observe_rows(
+            rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change
+        )
+
+
+@njit(cache=True)
+def _observe_rows(rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change):  # noqa: E501  # pragma: no cover
+    """:func:`observe` for ``todo[lo:hi]``; ``(-1, 0)`` when done, else ``(position in todo, slots needed)``."""
     qs, supp, nsupp, bg = belief
     S = qs.shape[1]
     shared = model[0].shape[0] == 1
@@ -176,7 +188,8 @@ def observe(
     post_states = np.zeros(S, dtype=np.int64)
     post_vals = np.zeros(S)
     inc = np.zeros(counts[3].shape[-1] + S)
-    for i in range(start, rows.size):
+    for p in range(lo, hi):
+        i = todo[p]
         n, u, o = rows[i], actions[i], obs[i]
         bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, 0 if shared else n, acc, mark, touched)
         nt, post_bg = _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol)
@@ -198,9 +211,9 @@ def observe(
         post_bg /= mass
         change[i] = 0.0
         if learn:
-            need = _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states)
-            if need > counts[3].shape[-1]:
-                return i, need
+            width = _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states)
+            if width > counts[3].shape[-1]:
+                return p, width
             dense = bg[n] > 0.0
             for m in range(S if dense else nsupp[n]):
                 s = m if dense else supp[n, m]
@@ -241,13 +254,22 @@ def _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
     bg[n] = post_bg
 
 
-@njit(cache=True)
-def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, out):  # pragma: no cover - compiled
+@njit(cache=True, parallel=True)
+def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, threads, out):  # pragma: no cover
     """``out[i, u] = risk + ambiguity`` of ``B[:, :, u] @ qs[rows[i]]`` (AIF, T = 1; eq:EFE_CAI_eqn at T = 1).
 
     ``lc [N, O]`` log-preferences of every run (constants per run shift every action alike); ``a_csc`` as in
-    :func:`dpefe._src.kernels.plan.immediate_efe`; ``h = H(A)`` ``[S]``.
+    :func:`dpefe._src.kernels.plan.immediate_efe`; ``h = H(A)`` ``[S]``. The rows are split into ``threads``
+    chunks, computed in parallel.
     """
+    chunks = max(1, min(rows.size, threads))
+    for c in prange(chunks):
+        _one_step_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, belief, model, lc, a_kind, a_csc,
+                       h, with_ambiguity, out)  # fmt: skip
+
+
+@njit(cache=True)
+def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambiguity, out):  # pragma: no cover
     qs, supp, nsupp, bg = belief
     S = qs.shape[1]
     U = model[0].shape[2]
@@ -262,7 +284,7 @@ def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, out)
     omark = np.zeros(O, dtype=np.int8)
     otouched = np.zeros(O, dtype=np.int64)
     sum_h = h.sum()
-    for i in range(rows.size):
+    for i in range(lo, hi):
         n = rows[i]
         lci = lc[n]
         sum_lc = lci.sum()

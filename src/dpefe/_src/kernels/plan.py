@@ -11,16 +11,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .efe import ambiguity, risk_csc, risk_identity
 
 __all__ = ["immediate_efe", "backward_induction"]
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pragma: no cover - compiled
-    """``out[i, u, s] = risk + ambiguity`` of ``B[:, s, u]`` of table row ``rows[i]`` (``G[T-1]``).
+    """``out[i, u, s] = risk + ambiguity`` of ``B[:, s, u]`` of table row ``rows[i]`` (``G[T-1]``); the plans run
+    in parallel.
 
     Args:
         table: ``(base, total, fill, idx, val)`` arrays of the table.
@@ -32,11 +33,11 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pr
     S, U = base.shape[1], base.shape[2]
     rsum = a_csc[3]
     O = lc.shape[1]
-    q = np.zeros(O)
-    mark = np.zeros(O, dtype=np.int8)
-    touched = np.zeros(O, dtype=np.int64)
     sum_h = h.sum()
-    for i in range(rows.size):
+    for i in prange(rows.size):
+        q = np.zeros(O)
+        mark = np.zeros(O, dtype=np.int8)
+        touched = np.zeros(O, dtype=np.int64)
         r = rows[i]
         lci = lc[i]
         sum_lc = lci.sum()
@@ -57,51 +58,78 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pr
                 out[i, u, s] = g
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def backward_induction(table, rows, immediate, horizon, gamma, G, out_rows):  # pragma: no cover - compiled
     """The recursion of eq:eq.rec.pl for each plan ``i``, written to ``G[out_rows[i]]`` ``[T, U, S]``::
 
-    G[T-1] = immediate[i]
-    G[k, u, s] = immediate[i, u, s] + sum_s' B[s', s, u] V_{k+1}[s']
-    V_{k+1}[s'] = sum_u' softmax(-gamma G[k+1, :, s'])[u'] G[k+1, u', s']
+        G[T-1] = immediate[i]
+        G[k, u, s] = immediate[i, u, s] + sum_s' B[s', s, u] V_{k+1}[s']
+        V_{k+1}[s'] = sum_u' softmax(-gamma G[k+1, :, s'])[u'] G[k+1, u', s']
+
+    The plans run in parallel; each first copies its run's slots into one contiguous list (divided by their
+    column's total), which the ``T - 1`` steps then read.
     """
     base, total, fill, idx, val = table
     S, U = base.shape[1], base.shape[2]
-    v = np.empty(S)
-    x0 = np.empty((S, U))
-    inv = np.empty((S, U))
-    w = np.empty(U)
-    for i in range(rows.size):
+    for i in prange(rows.size):
         r = rows[i]
-        g_out = G[out_rows[i]]
-        for s in range(S):
-            for u in range(U):
-                inv[s, u] = 1.0 / total[r, s, u]
-                x0[s, u] = base[r, s, u] * inv[s, u]
+        x0 = np.empty((U, S))
+        start = np.empty(U * S + 1, dtype=np.int64)
+        n = 0
         for u in range(U):
             for s in range(S):
-                g_out[horizon - 1, u, s] = immediate[i, u, s]
-        for k in range(horizon - 2, -1, -1):
-            later = g_out[k + 1]
-            vsum = 0.0
-            for s in range(S):  # V_{k+1}[s] = E_{Q(u|s)} G[k+1, u, s], Q = softmax(-gamma G)
-                m = later[0, s]
-                for u in range(1, U):
-                    m = min(m, later[u, s])
-                num = 0.0
-                den = 0.0
-                for u in range(U):
-                    w[u] = math.exp(-gamma * (later[u, s] - m))
-                    den += w[u]
-                    num += w[u] * later[u, s]
-                v[s] = num / den
-                vsum += v[s]
+                n += fill[r, s, u]
+        cidx = np.empty(n, dtype=np.int64)
+        cval = np.empty(n)
+        n = 0
+        for u in range(U):
             for s in range(S):
-                for u in range(U):
-                    acc = x0[s, u] * vsum
-                    ids = idx[r, s, u]
-                    vs = val[r, s, u]
-                    a = 0.0
-                    for j in range(fill[r, s, u]):
-                        a += vs[j] * v[ids[j]]
-                    g_out[k, u, s] = immediate[i, u, s] + acc + a * inv[s, u]
+                inv = 1.0 / total[r, s, u]
+                x0[u, s] = base[r, s, u] * inv
+                start[u * S + s] = n
+                for j in range(fill[r, s, u]):
+                    cidx[n] = idx[r, s, u, j]
+                    cval[n] = val[r, s, u, j] * inv
+                    n += 1
+        start[U * S] = n
+        _recursion(immediate[i], x0, start, cidx, cval, horizon, gamma, G[out_rows[i]])
+
+
+@njit(cache=True, inline="always")
+def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: no cover - compiled
+    """eq:eq.rec.pl on one run's compacted table: ``G [T, U, S]`` from ``immediate [U, S]``."""
+    U, S = immediate.shape
+    v = np.empty(S)
+    G[horizon - 1] = immediate
+    for k in range(horizon - 2, -1, -1):
+        later = G[k + 1]
+        now = G[k]
+        vsum = 0.0
+        for s in range(S):  # V_{k+1}[s] = E_{Q(u|s)} G[k+1, u, s], Q = softmax(-gamma G)
+            m = later[0, s]
+            best = 0
+            for u in range(1, U):
+                if later[u, s] < m:
+                    m = later[u, s]
+                    best = u
+            num = m
+            den = 1.0
+            for u in range(U):
+                if u != best:
+                    d = gamma * (later[u, s] - m)
+                    if d == 0.0:  # a tie (the columns no count has reached): exp(0) = 1
+                        den += 1.0
+                        num += later[u, s]
+                    elif d < 745.0:  # beyond, exp(-d) is 0 in double precision
+                        w = math.exp(-d)
+                        den += w
+                        num += w * later[u, s]
+            v[s] = num / den
+            vsum += v[s]
+        for u in range(U):
+            for s in range(S):
+                c = u * S + s
+                a = 0.0
+                for j in range(start[c], start[c + 1]):
+                    a += cval[j] * v[cidx[j]]
+                now[u, s] = immediate[u, s] + x0[u, s] * vsum + a

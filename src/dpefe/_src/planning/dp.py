@@ -204,8 +204,9 @@ class _DensePlanner:
         chunk = max(1, _CHUNK_BYTES // (8 * S * S * U))  # runs planned together: bounded temporaries
         for i in range(0, rows.size, chunk):
             part = rows[i : i + chunk]
-            B = self.B[part]
-            A = self.A if self.A is None or self.A.ndim == 2 else self.A[part]
+            run = _as_slice(part)  # a view, not a copy, for consecutive runs
+            B = self.B[run]
+            A = self.A if self.A is None or self.A.ndim == 2 else self.A[run]
             step = np.ascontiguousarray(np.moveaxis(B, -1, -3).swapaxes(-1, -2))  # [k, U, S, S']
 
             def expected_next(v: np.ndarray, step=step) -> np.ndarray:  # sum_s' B[s', s, u] v[s']: [k, U, S]
@@ -213,6 +214,13 @@ class _DensePlanner:
 
             immediate = column_efe(A, B, log_c[i : i + chunk], ambiguity=ambiguity)
             G[part] = backward_recursion(expected_next, immediate, T, gamma)
+
+
+def _as_slice(rows: np.ndarray) -> np.ndarray | slice:
+    """``rows`` as a slice when they are consecutive, else as they are."""
+    if rows.size and rows[-1] - rows[0] == rows.size - 1 and np.all(np.diff(rows) == 1):
+        return slice(int(rows[0]), int(rows[-1]) + 1)
+    return rows
 
 
 def backward_recursion(

@@ -53,8 +53,9 @@ class SharedLikelihood(NamedTuple):
 
 
 def shared_likelihood(A: object, num_states: int) -> SharedLikelihood | None:
-    """``A`` as a :class:`SharedLikelihood`, or None when it differs between runs (batched or learned)."""
-    if isinstance(A, FullyObserved):
+    """``A`` as a :class:`SharedLikelihood`, or None when it differs between runs (batched or learned). An identity
+    matrix, dense or sparse, is :class:`FullyObserved`."""
+    if isinstance(A, FullyObserved) or _is_identity(A):
         empty = np.zeros(1, dtype=np.int64)
         none = np.zeros(1)
         return SharedLikelihood(0, (empty, empty, none, none, none, np.zeros(2)), np.zeros(num_states))
@@ -68,6 +69,20 @@ def shared_likelihood(A: object, num_states: int) -> SharedLikelihood | None:
     h = entropy(A, axis=0) if isinstance(A, np.ndarray) else _sparse_entropy(csc)
     arrays = (csc.indptr.astype(np.int64), csc.indices.astype(np.int64), csc.data.astype(float), rsum, log_r, stats)
     return SharedLikelihood(1, arrays, h)
+
+
+def _is_identity(A: object) -> bool:
+    if isinstance(A, np.ndarray):
+        return (
+            A.ndim == 2
+            and A.shape[0] == A.shape[1]
+            and np.count_nonzero(A) == A.shape[0]
+            and bool(np.all(np.diag(A) == 1))
+        )
+    if sp.issparse(A):
+        d = sp.csr_array(A)
+        return d.shape[0] == d.shape[1] and d.nnz == d.shape[0] and bool(np.all(d.diagonal() == 1))
+    return False
 
 
 def _sparse_entropy(csc: sp.csc_array) -> np.ndarray:
