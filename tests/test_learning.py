@@ -28,14 +28,14 @@ def loop_transition_update(qs_prev, qs, q_u):
 
 
 def transition_count_update(qs_prev, qs, actions, num_actions):
-    """The increment of ``b [k, S, S, U]`` for a batch of transitions, by loops (eq:learning)."""
+    """The increment of ``b [k, S, S, U]`` for a batch of transitions, by loops (eq. 11)."""
     return np.stack(
         [loop_transition_update(p, q, np.eye(num_actions)[u]) for p, q, u in zip(qs_prev, qs, actions, strict=True)]
     )
 
 
 def likelihood_count_update(obs, qs, num_obs):
-    """The increment of ``a [k, O, S]``: ``outer(onehot(o), qs)`` (eq:liklihood), by loops."""
+    """The increment of ``a [k, O, S]``: ``outer(onehot(o), qs)`` (eq. 13), by loops."""
     out = np.zeros((len(obs), num_obs, qs.shape[-1]))
     for n, (o, q) in enumerate(zip(obs, qs, strict=True)):
         for s in range(q.size):

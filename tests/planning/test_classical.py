@@ -1,4 +1,4 @@
-"""Classical active inference (policy enumeration, eq:EFE_CAI_eqn)."""
+"""Classical active inference (policy enumeration, eq. 16)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,8 @@
-"""DPEFE (dpefe.planning.dp) against a loop transcription of SPEC §2, hand values, sparse/batched forms, errors.
+"""DPEFE (dp_efe) against a loop transcription of the recursion (eqs. 27-32), hand values, sparse and batched forms,
+errors.
 
-The reference :func:`loop_dp_efe` is written from SPEC §2 alone, with scalar Python loops::
+The reference :func:`loop_dp_efe` is written from the equations alone (docs/equations.md), with scalar Python
+loops::
 
     risk[u, s]   = KL(A @ B[:, s, u] || C)                    (log C floored at 1e-16)
     amb[u, s]    = sum_s' B[s', s, u] H(A[:, s'])
@@ -23,7 +25,7 @@ from dpefe._src.efe import column_efe
 from dpefe._src.maths import LOG_FLOOR, log_stable
 from dpefe._src.planning import dp
 
-FLOOR = 1e-16  # SPEC §2: "Logs use a floor (e.g. 1e-16)"
+FLOOR = 1e-16  # logs are floored at this value, never log(0)
 LF = -math.log(FLOOR)  # the risk of an outcome that C gives probability 0
 
 
@@ -58,7 +60,7 @@ def test_floor_is_the_documented_one():
 
 
 def loop_dp_efe(A, B, C, T, gamma, ambiguity=True):
-    """SPEC §2's recursion with scalar loops over k, u, s, s', u' (and o): no vectorisation, no shortcuts."""
+    """The recursion of eq. 32 with scalar loops over k, u, s, s', u' (and o): no vectorisation, no shortcuts."""
     O, S = len(A), len(A[0])
     U = len(B[0][0])
     log_c = [math.log(max(float(C[o]), FLOOR)) for o in range(O)]

@@ -1,4 +1,4 @@
-"""The planners checked against each other (SPEC §4 "Planners checked against each other").
+"""The planners checked against each other : equivalences that must hold between the schemes.
 
 * Sophisticated inference without pruning equals DPEFE in fully observed MDPs (A = I): the belief after each
   observation is the state, so the tree collapses onto the backward recursion.

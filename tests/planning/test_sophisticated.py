@@ -1,4 +1,4 @@
-"""Sophisticated inference (forward tree search, eq:SIAF_equation_3)."""
+"""Sophisticated inference (forward tree search, eqs. 25-26)."""
 
 from __future__ import annotations
 

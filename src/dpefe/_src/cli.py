@@ -1,4 +1,4 @@
-"""The ``dpefe`` command: thin — it parses, calls :mod:`dpefe.experiments`, prints.
+"""The ``dpefe`` command: thin — it parses, calls :mod:`dpefe._src.experiments`, prints.
 
 Bad input ends the command with one line on standard error and exit status 2; nothing already in the results
 store is lost (each finished run was written in its own transaction).
@@ -63,6 +63,28 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
     commands.required = True
 
+    _add_run(commands, MAZE_NAMES)
+
+    lister = commands.add_parser(
+        "list", help="list the agents and environments", description="List the agents and environments."
+    )
+    lister.set_defaults(handler=_list)
+
+    bench = commands.add_parser(
+        "bench",
+        help="measure speed and memory (medians, spreads and ratios against baselines run alongside)",
+        description="Measure stepping rates, memory and planning times, printed as medians with their spread and "
+        "as ratios against baselines measured in the same run (the code is dpefe's benchmarks/).",
+    )
+    bench.add_argument("--quick", action="store_true", help="fewer steps and repeats (about a minute)")
+    bench.add_argument("sections", nargs="*", metavar="SECTION", help="stepping, memory, episodes, replan, dense, "
+                       "horizon, states, peers (default: all)")  # fmt: skip
+    bench.set_defaults(handler=_bench)
+    return parser
+
+
+def _add_run(commands, maze_names) -> None:
+    """The ``run`` command and its options."""
     run = commands.add_parser(
         "run",
         help="run agents on a grid world for N seeds and print a per-episode summary",
@@ -71,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
         "episode in DIR/results.sqlite. Runs already in the store are not run again, so an interrupted "
         "command resumes where it stopped.",
     )
-    run.add_argument("--env", default="maze-11x11", choices=MAZE_NAMES, help="the maze (default: %(default)s)")
+    run.add_argument("--env", default="maze-11x11", choices=maze_names, help="the maze (default: %(default)s)")
     run.add_argument(
         "--agent",
         default=("dpefe",),
@@ -110,23 +132,6 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--name", default=None, help="experiment name in the store (default: from the task)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=_run)
-
-    lister = commands.add_parser(
-        "list", help="list the agents and environments", description="List the agents and environments."
-    )
-    lister.set_defaults(handler=_list)
-
-    bench = commands.add_parser(
-        "bench",
-        help="measure speed and memory (medians, spreads and ratios against baselines run alongside)",
-        description="Measure stepping rates, memory and planning times, printed as medians with their spread and "
-        "as ratios against baselines measured in the same run (the code is dpefe's benchmarks/).",
-    )
-    bench.add_argument("--quick", action="store_true", help="fewer steps and repeats (about a minute)")
-    bench.add_argument("sections", nargs="*", metavar="SECTION", help="stepping, memory, episodes, replan, dense, "
-                       "horizon, states, peers (default: all)")  # fmt: skip
-    bench.set_defaults(handler=_bench)
-    return parser
 
 
 def _list(args: argparse.Namespace) -> int:

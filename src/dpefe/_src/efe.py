@@ -1,7 +1,7 @@
 """Risk and ambiguity, the two terms of every expected free energy of the package (dense arrays).
 
 For a predicted state distribution ``p [..., S]`` and its outcome distribution ``qo = A @ p``
-(eq:efeeqnpomdp, eq:EFE_CAI_eqn, eq:SIAF_equation_3)::
+(eq. 27, eq. 16, eqs. 25-26)::
 
     risk      = KL(qo || C) = sum_o qo log qo - qo log C
     ambiguity = E_p H[A[:, s]] = p @ H(A)

@@ -1,7 +1,7 @@
-"""Perception: belief updating in a POMDP (eq:beliefspomdp, eq:prior).
+"""Perception: belief updating in a POMDP (eq. 8, eq. 10).
 
 ``qs_t = softmax(log(B[:, :, u_{t-1}] @ qs_{t-1}) + log A[o_t, :])``, with ``D`` as the prior at the first step.
-Logarithms are floored (:data:`dpefe.maths.LOG_FLOOR`), so an observation the model thinks impossible still gives
+Logarithms are floored (:data:`dpefe.LOG_FLOOR`), so an observation the model thinks impossible still gives
 a distribution.
 """
 
@@ -97,7 +97,7 @@ def predict_states(
     models: np.ndarray | None = None,
     tol: float = 0.0,
 ) -> np.ndarray:
-    """Prior over the next state, ``B[:, :, u] @ qs`` (eq:prior).
+    """Prior over the next state, ``B[:, :, u] @ qs`` (eq. 10).
 
     Args:
         B: ``[S, S, U]``, or ``[M, S, S, U]`` with one model per run.
@@ -150,7 +150,7 @@ def predict_all_actions(
 def infer_states(
     prior: np.ndarray, A: np.ndarray, obs: np.ndarray | int, *, models: np.ndarray | None = None
 ) -> np.ndarray:
-    """Posterior belief ``softmax(log prior + log A[o, :])`` (eq:beliefspomdp).
+    """Posterior belief ``softmax(log prior + log A[o, :])`` (eq. 8).
 
     Args:
         prior: ``[..., S]``: ``D`` at the first step, :func:`predict_states` afterwards.

@@ -1,14 +1,14 @@
-"""Learning: Dirichlet updates of ``A`` and ``B`` (eq:learning, eq:liklihood) and of preferences ``C``.
+"""Learning: Dirichlet updates of ``A`` and ``B`` (eq. 11, eq. 13) and of preferences ``C``.
 
 Counts:
 
-- ``b[:, :, u] += lr * Q(u_{t-1}) * outer(qs_t, qs_{t-1})``  (eq:learning)
-- ``a += lr * outer(onehot(o_t), qs_t)``                     (eq:liklihood)
+- ``b[:, :, u] += lr * Q(u_{t-1}) * outer(qs_t, qs_{t-1})``  (eq. 11)
+- ``a += lr * outer(onehot(o_t), qs_t)``                     (eq. 13)
 
 ``Q(u_{t-1})`` is the action taken (a one-hot vector) or, optionally, the distribution it was sampled from.
-The means ``A``, ``B`` are recovered with :func:`dpefe.maths.dirichlet_mean`.
+The means ``A``, ``B`` are recovered with :func:`dpefe.dirichlet_mean`.
 
-Preferences, after Z-learning (eq:z_learning_rule, eq:learning_C, eq:learning_rule_c)::
+Preferences, after Z-learning (eq. 35, eq. 36, eq. 37)::
 
     c(o_t) <- (1 - eta_t) c(o_t) + eta_t exp(r_t) c(o_{t+1}),    eta_t = e / (e + t),    C = softmax(c)
 """
@@ -46,9 +46,9 @@ def add_transition_counts(
         qs_prev, qs: ``[k, S]`` beliefs before and after the transition.
         actions: ``[k]`` actions taken.
         lr: learning rate scaling the counts.
-        tol: belief entries ``<= tol`` may be left out of the outer product (:func:`~dpefe.inference.belief_support`;
-            0 keeps every entry); a tiny value such as 1e-12 makes the update ``O(support^2)`` instead of ``O(S^2)``
-            and changes each count by at most ``lr * tol``.
+        tol: belief entries ``<= tol`` may be left out of the outer product
+            (:func:`~dpefe._src.inference.belief_support`; 0 keeps every entry); a tiny value such as 1e-12 makes the
+            update ``O(support^2)`` instead of ``O(S^2)`` and changes each count by at most ``lr * tol``.
     """
     _check_distinct(rows)
     actions = np.asarray(actions)
@@ -65,13 +65,13 @@ def _check_distinct(rows: np.ndarray) -> None:
 
 
 def add_likelihood_counts(a: np.ndarray, rows: np.ndarray, obs: np.ndarray, qs: np.ndarray, *, lr: float = 1.0) -> None:
-    """In place, for a batch of runs: ``a[n, o_n, :] += lr * qs[i]`` for ``n = rows[i]`` (eq:liklihood)."""
+    """In place, for a batch of runs: ``a[n, o_n, :] += lr * qs[i]`` for ``n = rows[i]`` (eq. 13)."""
     _check_distinct(rows)
     a[rows, obs, :] += lr * qs
 
 
 def z_learning_rate(e: float, t: np.ndarray | int) -> np.ndarray:
-    """``eta_t = e / (e + t)`` (eq:learning_rule_c)."""
+    """``eta_t = e / (e + t)`` (eq. 37)."""
     return e / (e + np.asarray(t, dtype=float))
 
 
@@ -83,7 +83,7 @@ def update_desirability(
     eta: np.ndarray,
     rows: np.ndarray | None = None,
 ) -> None:
-    """One Z-learning step on the desirabilities ``c``, in place (eq:learning_C)::
+    """One Z-learning step on the desirabilities ``c``, in place (eq. 36)::
 
         c[o_t] <- (1 - eta_t) c[o_t] + eta_t exp(r_t) c[o_{t+1}]
 

@@ -14,8 +14,8 @@ part   known                                                learned
 =====  ===================================================  ====================================================
 
 Each run gets its own copy of the learned parts. Per step (Algorithm 1): the prior ``B[:, :, u] @ qs`` and the
-observation give the posterior (eq:beliefspomdp); ``b[:, :, u] += lr * outer(qs_t, qs_{t-1})`` and
-``a += lr * outer(onehot(o_t), qs_t)`` (eq:learning, eq:liklihood), where ``u`` is the action taken. The means
+observation give the posterior (eq. 8); ``b[:, :, u] += lr * outer(qs_t, qs_{t-1})`` and
+``a += lr * outer(onehot(o_t), qs_t)`` (eq. 11, eq. 13), where ``u`` is the action taken. The means
 follow the counts after every step (``refresh="step"``, the default) or at the end of each episode
 (``refresh="episode"``, as Algorithm 1 writes it). The default departs from Algorithm 1 on purpose: an agent
 acting on a plan with means frozen until the episode ends bumps, in a deterministic maze, into the same unknown
@@ -67,7 +67,7 @@ class ActiveInferenceConfig(AgentConfig):
         belief_tolerance: belief entries at or below this are set to 0 (sparse engine) or left out of
             predictions and count updates (dense engine), so a step costs ``O(support)`` not ``O(S)``; counts and
             beliefs then differ from exact arithmetic by at most about ``S`` times this (default 1e-12; 0: exact).
-        alpha: action precision, ``P(u) = softmax(log E - alpha * G(u))`` (the paper's footnote to eq:actdist).
+        alpha: action precision, ``P(u) = softmax(log E - alpha * G(u))`` (the paper's footnote to eq. 31).
         engine: ``"auto"`` (default: compiled kernels on sparse tables when the model allows it), ``"sparse"``
             or ``"dense"`` (numpy on dense arrays, ``S * S * U`` numbers per run).
     """
@@ -269,7 +269,7 @@ class ActiveInferenceAgent(Agent):
         raise NotImplementedError
 
     def _softmax_actions(self, efe: np.ndarray, alpha: np.ndarray | None = None) -> np.ndarray:
-        """``softmax(log E - alpha * G)`` for ``G [k, U]`` (eq:actdist with the action precision ``alpha``, one
+        """``softmax(log E - alpha * G)`` for ``G [k, U]`` (eq. 31 with the action precision ``alpha``, one
         per row or the config's)."""
         scale = self.config.alpha if alpha is None else alpha[:, None]
         return softmax(self.log_E - scale * efe, axis=-1)

@@ -1,6 +1,6 @@
 """AIF (T = 1): one-step active inference whose preference ``C`` is learned by Z-learning (section 6).
 
-After each transition ``o_t -> o_{t+1}`` (eq:z_learning_rule, eq:learning_C, eq:learning_rule_c)::
+After each transition ``o_t -> o_{t+1}`` (eq. 35, eq. 36, eq. 37)::
 
     c(o_t) <- (1 - eta_t) c(o_t) + eta_t exp(r_t) c(o_{t+1}),     eta_t = e / (e + t)
 
@@ -10,8 +10,8 @@ the desirability of being at an observation, its reward included. An episode's t
 desirability, ``c(o_T) = exp(r_T)`` (nothing follows it), set before ``c(o_{T-1})`` is updated. ``c`` starts at 1
 (``exp(0)``: nothing known), and ``C = softmax(c)`` (the paper) or ``C = c / sum(c)`` (the published code).
 
-The agent acts on the one-step expected free energy at its belief (:mod:`dpefe.planning.one_step`), which is what
-classical, sophisticated and DP active inference all compute at ``T = 1``.
+The agent acts on the one-step expected free energy at its belief (:func:`dpefe.one_step_efe`, compiled on column
+tables by the sparse engine), which is what classical, sophisticated and DP active inference compute at ``T = 1``.
 """
 
 from __future__ import annotations
@@ -114,8 +114,8 @@ class AIFT1Agent(ActiveInferenceAgent):
         (31x31 with goal change).
 
         The belief tolerance is 1e-16, the log floor: with a learning rate of 1e10 a belief entry ``q`` teaches
-        ``1e10 q`` counts, so entries far below the default 1e-12 still move rarely visited columns (with 1e-12 the
-        means of such columns differ from exact arithmetic by up to ~1e-3; with 1e-16 by ~5e-5).
+        ``1e10 q`` counts, so entries far below the default 1e-12 still move rarely visited columns
+        (``docs/agents.md`` gives the measured effect).
         """
         S = checks.whole_number("num_states", num_states, low=1)
         U = checks.whole_number("num_actions", num_actions, low=1)

@@ -1,7 +1,7 @@
 """The DPEFE agent (Algorithm 1).
 
 DPEFE plans with :func:`dpefe.dp_efe` (a table ``G[k, u, s]`` for every state) and acts with
-``P(u) = softmax(log E - alpha * sum_s qs[s] G[k, u, s])`` (eq:action_sampling). Because the table is a pure function
+``P(u) = softmax(log E - alpha * sum_s qs[s] G[k, u, s])`` (eq. 34). Because the table is a pure function
 of the model (``A``, ``B``, ``C``), it is recomputed only when the model changed; the re-planning policy decides
 which decision index ``k`` the agent reads:
 

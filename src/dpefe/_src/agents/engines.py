@@ -1,7 +1,7 @@
 """Engines: where an active-inference agent's beliefs and counts live, and the steps that change them.
 
-Both engines hold N runs and do the same maths (perception eq:prior and eq:beliefspomdp, learning eq:learning and
-eq:liklihood, the one-step expected free energy, the value of a DPEFE plan under a belief); the tests check that
+Both engines hold N runs and do the same maths (perception eq. 10 and eq. 8, learning eq. 11 and
+eq. 13, the one-step expected free energy, the value of a DPEFE plan under a belief); the tests check that
 they agree.
 
 - :class:`SparseEngine`: transitions as column tables (a Dirichlet state is a flat background plus the counted

@@ -66,6 +66,9 @@ class CAIFConfig(_ForwardConfig):
         _set(self, "force", checks.flag("force", self.force))
 
 
+_SEARCH = SearchSettings._field_defaults
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class SIConfig(_ForwardConfig):
     """Settings of :class:`SIAgent` (besides those of :class:`ActiveInferenceConfig`).
@@ -80,17 +83,15 @@ class SIConfig(_ForwardConfig):
     """
 
     horizon: int = 3
-    prune: bool = True
-    action_threshold: float = 1 / 16
-    observation_threshold: float = 1 / 16
+    prune: bool = _SEARCH["prune"]
+    action_threshold: float = _SEARCH["action_threshold"]
+    observation_threshold: float = _SEARCH["observation_threshold"]
     memory_limit: float | None = None
     force: bool = False
 
     def settings(self) -> SearchSettings:
-        return SearchSettings(
-            self.gamma, self.ambiguity, self.prune, self.action_threshold, self.observation_threshold,
-            self.memory_limit, self.force,
-        ).checked()  # fmt: skip
+        """The search's settings, checked."""
+        return SearchSettings(**{name: getattr(self, name) for name in SearchSettings._fields}).checked()
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -111,7 +112,7 @@ class _ForwardPlanner(ActiveInferenceAgent):
 
 
 class CAIFAgent(_ForwardPlanner):
-    """Classical active inference: policy enumeration over a horizon (eq:EFE_CAI_eqn).
+    """Classical active inference: policy enumeration over a horizon (eq. 16).
 
     Args:
         model: the generative model (see :class:`ActiveInferenceAgent`).
@@ -144,7 +145,7 @@ class CAIFAgent(_ForwardPlanner):
 
 
 class SIAgent(_ForwardPlanner):
-    """Sophisticated inference: recursive tree search over actions and observations (eq:SIAF_equation_3).
+    """Sophisticated inference: recursive tree search over actions and observations (eqs. 25-26).
 
     Args:
         model: the generative model (see :class:`ActiveInferenceAgent`).

@@ -1,6 +1,6 @@
 """The rules of the paper's grid-world tasks: moves, noise, observations, rewards, goals.
 
-States are the free cells of a :class:`~dpefe.envs.maze.Maze` (row-major order); observations are free cells
+States are the free cells of a :class:`~dpefe.Maze` (row-major order); observations are free cells
 too (``O = S``). Actions: ``NORTH = 0`` (row - 1), ``SOUTH = 1`` (row + 1), ``EAST = 2`` (col + 1),
 ``WEST = 3`` (col - 1).
 
@@ -45,8 +45,8 @@ Episodes
     episode number ``k K`` (``k >= 1``, episodes counted from 0) moves the goal to a uniformly random free
     cell other than the current one.
 
-All random choices are inverse-CDF samples (:func:`dpefe.streams.sample_categorical`) of uniforms that the
-caller draws from :class:`dpefe.streams.UniformStreams`; the rules here are pure functions of those uniforms.
+All random choices are inverse-CDF samples (:func:`dpefe._src.seeds.sample_categorical`) of uniforms that the
+caller draws from :class:`dpefe._src.seeds.UniformStreams`; the rules here are pure functions of those uniforms.
 """
 
 from __future__ import annotations

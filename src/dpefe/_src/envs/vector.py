@@ -24,7 +24,7 @@ __all__ = ["GridWorldVectorEnv"]
 
 
 class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
-    """``num_envs`` independent copies of a :class:`~dpefe.envs.gridworld.GridTask`, stepped with numpy.
+    """``num_envs`` independent copies of a :class:`~dpefe.GridTask`, stepped together.
 
     Autoreset is disabled (``metadata["autoreset_mode"] = AutoresetMode.DISABLED``): reset the copies that
     ended with ``reset(options={"reset_mask": mask})``. A copy that ended and is stepped again without a reset

@@ -55,16 +55,9 @@ def run_batch(
         The results in the order of ``seeds``.
     """
     N = len(seeds)
-    start = time.perf_counter()
     obs, info = env.reset(seed=list(env_seeds))
-    goal = np.array(info.get("goal", np.full(N, -1)))
-    start_state = np.array(info.get("state", np.full(N, -1)))
     agent.reset(obs)
-    steps = np.zeros(N, dtype=np.int64)
-    score = np.zeros(N)
-    done_episodes = np.zeros(N, dtype=np.int64)
-    history: list[list[EpisodeRow]] = [[] for _ in range(N)]
-    results: dict[int, RunResult] = {}
+    tally = _Tally(seeds, info, on_run)
     active = np.arange(N)
     actions = np.zeros(N, dtype=np.int64)
     while active.size:
@@ -73,49 +66,74 @@ def run_batch(
         obs, rewards, terminated, truncated, info = env.step(actions)
         if everyone:  # no gathers: every run stepped
             agent.observe(actions, obs, rewards, terminated, truncated, active)
-            steps += 1
-            score += rewards
+            tally.step(slice(None), rewards)
             ended = np.flatnonzero(terminated | truncated)
         else:
             agent.observe(actions[active], obs[active], rewards[active], terminated[active], truncated[active], active)
-            steps[active] += 1
-            score[active] += rewards[active]
+            tally.step(active, rewards[active])
             ended = active[terminated[active] | truncated[active]]
         if ended.size == 0:
             continue
         agent.end_episode(ended)
-        for n in ended:
-            history[n].append(
-                EpisodeRow(
-                    int(done_episodes[n]),
-                    int(steps[n]),
-                    float(score[n]),
-                    bool(terminated[n]),
-                    int(goal[n]),
-                    int(start_state[n]),
-                )
-            )
-        done_episodes[ended] += 1
-        steps[ended] = 0
-        score[ended] = 0.0
+        finished, again = tally.end(ended, terminated, episodes)
         if on_episodes is not None:
             on_episodes(int(ended.size))
-        finished = ended[done_episodes[ended] >= episodes]
-        for n in finished:
-            results[n] = RunResult(int(seeds[n]), history[n], (time.perf_counter() - start) / N)
-            if on_run is not None:
-                on_run(results[n])
-        again = ended[done_episodes[ended] < episodes]
         if again.size:
             mask = np.zeros(N, dtype=bool)
             mask[again] = True
             obs, info = env.reset(options={"reset_mask": mask})
-            goal[again] = np.asarray(info.get("goal", goal))[again]
-            start_state[again] = np.asarray(info.get("state", start_state))[again]
+            tally.started(again, info)
             agent.reset(obs[again], again)
         if finished.size:
             active = np.setdiff1d(active, finished, assume_unique=True)
-    return [results[n] for n in range(N)]
+    return tally.results()
+
+
+class _Tally:
+    """The episodes of a batch of runs as they happen: steps and score of the episode under way, its goal and
+    start, the episodes done; a run's result is handed to ``on_run`` as soon as it has all its episodes."""
+
+    def __init__(self, seeds: Sequence[int], info: dict, on_run: Callable[[RunResult], None] | None) -> None:
+        N = len(seeds)
+        self.seeds, self.on_run, self.begin = seeds, on_run, time.perf_counter()
+        self.goal = np.array(info.get("goal", np.full(N, -1)))
+        self.start = np.array(info.get("state", np.full(N, -1)))
+        self.steps = np.zeros(N, dtype=np.int64)
+        self.score = np.zeros(N)
+        self.done = np.zeros(N, dtype=np.int64)
+        self.history: list[list[EpisodeRow]] = [[] for _ in range(N)]
+        self._results: dict[int, RunResult] = {}
+
+    def step(self, rows, rewards: np.ndarray) -> None:
+        self.steps[rows] += 1
+        self.score[rows] += rewards
+
+    def end(self, ended: np.ndarray, terminated: np.ndarray, episodes: int) -> tuple[np.ndarray, np.ndarray]:
+        """Record the episodes that ended in ``ended``; ``(runs finished, runs to reset)``."""
+        for n in ended:
+            row = EpisodeRow(
+                int(self.done[n]), int(self.steps[n]), float(self.score[n]), bool(terminated[n]), int(self.goal[n]),
+                int(self.start[n]),
+            )  # fmt: skip
+            self.history[n].append(row)
+        self.done[ended] += 1
+        self.steps[ended] = 0
+        self.score[ended] = 0.0
+        finished = ended[self.done[ended] >= episodes]
+        for n in finished:
+            seconds = (time.perf_counter() - self.begin) / len(self.seeds)
+            self._results[n] = RunResult(int(self.seeds[n]), self.history[n], seconds)
+            if self.on_run is not None:
+                self.on_run(self._results[n])
+        return finished, ended[self.done[ended] < episodes]
+
+    def started(self, rows: np.ndarray, info: dict) -> None:
+        """New episodes began in ``rows``: their goals and start states."""
+        self.goal[rows] = np.asarray(info.get("goal", self.goal))[rows]
+        self.start[rows] = np.asarray(info.get("state", self.start))[rows]
+
+    def results(self) -> list[RunResult]:
+        return [self._results[n] for n in range(len(self.seeds))]
 
 
 def run_seeds(

@@ -14,7 +14,7 @@ renormalised, so a step costs ``O(support * slots)``, not ``O(S)``.
 matrix is shared by every run. **Likelihoods** are ``A = I`` (kind 0) or a known ``A`` given by its rows (CSR:
 ``indptr, indices, data``) for the observation update and its columns (CSC plus row sums) for the risk.
 
-Perception (eq:prior, eq:beliefspomdp), with the floored logarithms of the dense path, ``f = LOG_FLOOR``::
+Perception (eq. 10, eq. 8), with the floored logarithms of the dense path, ``f = LOG_FLOOR``::
 
     prior[s'] = sum_s qs[s] B[s', s, u]       = bgP + acc[s']   (acc sparse)
     post[s]   = max(prior[s], f) max(A[o, s], f) / Z
@@ -22,7 +22,7 @@ Perception (eq:prior, eq:beliefspomdp), with the floored logarithms of the dense
 Outside the states touched by ``acc`` and the row ``A[o, :]``, ``prior = bgP`` and ``A = 0``, so every such state
 has the same weight ``max(bgP, f) f``; ``Z`` includes them all.
 
-Learning (eq:learning): ``b[:, s, u] += lr qs_prev[s] post`` for every ``s`` in the previous belief; a posterior
+Learning (eq. 11): ``b[:, s, u] += lr qs_prev[s] post`` for every ``s`` in the previous belief; a posterior
 background adds to the column's background count, its listed states to their slots.
 """
 
@@ -256,7 +256,7 @@ def _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
 
 @njit(cache=True, parallel=True)
 def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, threads, out):  # pragma: no cover
-    """``out[i, u] = risk + ambiguity`` of ``B[:, :, u] @ qs[rows[i]]`` (AIF, T = 1; eq:EFE_CAI_eqn at T = 1).
+    """``out[i, u] = risk + ambiguity`` of ``B[:, :, u] @ qs[rows[i]]`` (AIF, T = 1; eq. 16 at T = 1).
 
     ``lc [N, O]`` log-preferences of every run (constants per run shift every action alike); ``a_csc`` as in
     :func:`dpefe._src.kernels.plan.immediate_efe`; ``h = H(A)`` ``[S]``. The rows are split into ``threads``
@@ -307,7 +307,7 @@ def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambig
 
 @njit(cache=True)
 def plan_efe(rows, belief, G, step, out):  # pragma: no cover - compiled
-    """``out[i, u] = sum_s qs[n, s] G[n, k, u, s]`` for ``n = rows[i]``, ``k = step[i]`` (eq:action_sampling)."""
+    """``out[i, u] = sum_s qs[n, s] G[n, k, u, s]`` for ``n = rows[i]``, ``k = step[i]`` (eq. 34)."""
     qs, supp, nsupp, bg = belief
     S = qs.shape[1]
     U = G.shape[2]

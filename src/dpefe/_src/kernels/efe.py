@@ -2,7 +2,7 @@
 
 A distribution ``p [S]`` here is ``p[s] = x0`` for every state but ``n`` entries ``p[idx[j]] = x0 + scale * val[j]``
 (a column of a :class:`~dpefe._src.tables.ColumnTable`, or a predicted belief). Its outcome distribution is
-``qo = A @ p`` and (eq:efeeqnpomdp, the dense version is :mod:`dpefe._src.efe`)::
+``qo = A @ p`` and (eq. 27, the dense version is :mod:`dpefe._src.efe`)::
 
     risk      = KL(qo || C) = sum_o qo log qo - qo log C
     ambiguity = sum_s p[s] H(A[:, s])

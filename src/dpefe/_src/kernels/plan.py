@@ -1,4 +1,4 @@
-"""DPEFE on column tables (compiled): the immediate term and the backward recursion (eq:eq.rec.pl).
+"""DPEFE on column tables (compiled): the immediate term and the backward recursion (eq. 32).
 
 A transition table (:class:`~dpefe._src.tables.ColumnTable` with columns ``(S, U)``) gives, for run ``r``,
 ``B[s', s, u] = x0[s, u] + val[s, u, w] / total[s, u]`` at its slots and ``x0 = base / total`` elsewhere, so
@@ -60,7 +60,7 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pr
 
 @njit(cache=True, parallel=True)
 def backward_induction(table, rows, immediate, horizon, gamma, G, out_rows):  # pragma: no cover - compiled
-    """The recursion of eq:eq.rec.pl for each plan ``i``, written to ``G[out_rows[i]]`` ``[T, U, S]``::
+    """The recursion of eq. 32 for each plan ``i``, written to ``G[out_rows[i]]`` ``[T, U, S]``::
 
         G[T-1] = immediate[i]
         G[k, u, s] = immediate[i, u, s] + sum_s' B[s', s, u] V_{k+1}[s']
@@ -97,7 +97,7 @@ def backward_induction(table, rows, immediate, horizon, gamma, G, out_rows):  # 
 
 @njit(cache=True, inline="always")
 def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: no cover - compiled
-    """eq:eq.rec.pl on one run's compacted table: ``G [T, U, S]`` from ``immediate [U, S]``."""
+    """eq. 32 on one run's compacted table: ``G [T, U, S]`` from ``immediate [U, S]``."""
     U, S = immediate.shape
     v = np.empty(S)
     G[horizon - 1] = immediate

@@ -1,4 +1,4 @@
-"""Classical active inference (CAIF): expected free energy of every policy by enumeration (eq:EFE_CAI_eqn).
+"""Classical active inference (CAIF): expected free energy of every policy by enumeration (eq. 16).
 
 A policy is a sequence of ``T`` actions ``pi = (pi_1, ..., pi_T)``. With ``Q(s_1 | pi) = B[:, :, pi_1] @ qs``,
 ``Q(s_{t+1} | pi) = B[:, :, pi_{t+1}] @ Q(s_t | pi)`` and ``Q(o_t | pi) = A @ Q(s_t | pi)``::
@@ -120,7 +120,7 @@ def caif_efe(
     force: bool = False,
     log_C: object = None,
 ) -> PolicyEFE:
-    """Expected free energy of every policy of ``horizon`` actions (eq:EFE_CAI_eqn).
+    """Expected free energy of every policy of ``horizon`` actions (eq. 16).
 
     Called as ``caif_efe(A, B, C, qs, T)`` on arrays or ``caif_efe(model, qs, T)`` on a
     :class:`~dpefe.GenerativeModel`.

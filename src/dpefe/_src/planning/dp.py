@@ -1,12 +1,12 @@
 """DPEFE: expected free energy by backward induction (the paper's section 5, Algorithm 2).
 
 With ``risk[u, s] = KL(A @ B[:, s, u] || C)`` and ``amb[u, s] = sum_s' B[s', s, u] H(A[:, s'])``
-(eq:efeeqnpomdp, eq:Eq.obs)::
+(eq. 27, eqs. 29-30)::
 
     G[T-1, u, s] = risk[u, s] + amb[u, s]
-    Q_k(u | s)   = softmax_u(-gamma * G[k, :, s])                                     (eq:actdist)
+    Q_k(u | s)   = softmax_u(-gamma * G[k, :, s])                                     (eq. 31)
     G[k, u, s]   = risk[u, s] + amb[u, s]
-                   + sum_s' B[s', s, u] * sum_u' Q_{k+1}(u' | s') * G[k+1, u', s']    (eq:eq.rec.pl)
+                   + sum_s' B[s', s, u] * sum_u' Q_{k+1}(u' | s') * G[k+1, u', s']    (eq. 32)
 
 ``G[0]`` is the first decision of a horizon-``T`` plan and ``G[T-1]`` the last.
 
@@ -226,7 +226,7 @@ def _as_slice(rows: np.ndarray) -> np.ndarray | slice:
 def backward_recursion(
     expected_next: Callable[[np.ndarray], np.ndarray], immediate: np.ndarray, T: int, gamma: float
 ) -> np.ndarray:
-    """eq:eq.rec.pl: ``G[T-1] = immediate``; ``G[k] = immediate + expected_next(V_{k+1})`` with
+    """eq. 32: ``G[T-1] = immediate``; ``G[k] = immediate + expected_next(V_{k+1})`` with
     ``V_{k+1}[s] = sum_u softmax(-gamma G[k+1, :, s])[u] G[k+1, u, s]``.
 
     Args:
@@ -249,7 +249,7 @@ def _expected_value(g: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def efe_at_belief(G: np.ndarray, qs: np.ndarray, step: int | np.ndarray) -> np.ndarray:
-    """Expected free energy of each action under a belief: ``sum_s qs[s] G[k, u, s]`` (eq:action_sampling).
+    """Expected free energy of each action under a belief: ``sum_s qs[s] G[k, u, s]`` (eq. 34).
 
     Args:
         G: ``[..., T, U, S]`` from :func:`dp_efe`.

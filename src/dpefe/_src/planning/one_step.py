@@ -1,7 +1,7 @@
 """One-step expected free energy at a belief: the planning of AIF (T = 1).
 
 For a belief ``qs`` and each action ``u``: ``qs_u = B[:, :, u] @ qs``, ``qo_u = A @ qs_u`` and
-``G(u) = KL(qo_u || C) + qs_u @ H(A)`` (eq:EFE_CAI_eqn and eq:SIAF_equation_3 with ``T = 1``). Classical and
+``G(u) = KL(qo_u || C) + qs_u @ H(A)`` (eq. 16 and eqs. 25-26 with ``T = 1``). Classical and
 sophisticated inference give exactly this at ``T = 1``; DPEFE's ``sum_s qs[s] G[0, u, s]`` agrees with it when
 the belief is a point mass (a fully observed state) and bounds its risk from above otherwise (KL is convex).
 """

@@ -1,5 +1,5 @@
 """Sophisticated inference (SI): expected free energy by forward tree search over actions and observations
-(eq:SIAF_equation_3).
+(eqs. 25-26).
 
 At a node with belief ``q`` and ``d`` decisions left, for every action ``u``::
 
@@ -103,7 +103,7 @@ def si_search(
     force: bool = False,
     log_C: object = None,
 ) -> SearchTree:
-    """Sophisticated inference: the tree search of eq:SIAF_equation_3 and the size of the tree it grew.
+    """Sophisticated inference: the tree search of eqs. 25-26 and the size of the tree it grew.
 
     Called as ``si_search(A, B, C, qs, T)`` on arrays or ``si_search(model, qs, T)`` on a
     :class:`~dpefe.GenerativeModel`.
@@ -142,7 +142,7 @@ def si_search(
 
 
 def si_efe(*args, **kwargs) -> np.ndarray:
-    """Expected free energy of each first action by sophisticated inference (eq:SIAF_equation_3):
+    """Expected free energy of each first action by sophisticated inference (eqs. 25-26):
     ``si_search(...).G_root``, ``[U]``; the arguments are those of :func:`si_search`."""
     return si_search(*args, **kwargs).G_root
 

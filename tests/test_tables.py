@@ -1,0 +1,131 @@
+"""Column tables (a background per column plus sparse slots) against the dense matrices they stand for, and DPEFE
+planned from them against dense products: shared and per-run tables, Dirichlet states, large sparse grids."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from dpefe import Dirichlet, FullyObserved, GridTask, Maze, dp_efe, efe_at_belief
+from dpefe._src.planning.dp import TablePlanner
+from dpefe._src.planning.inputs import shared_likelihood
+from dpefe._src.tables import ColumnTable
+
+
+def random_counts(rng, S, U, R=None, share=0.2):
+    shape = (S, S, U) if R is None else (R, S, S, U)
+    return np.where(rng.random(shape) < share, rng.random(shape) * 5, 0.0) + 1e-3
+
+
+def test_a_table_from_dense_matrices_gives_them_back():
+    rng = np.random.default_rng(0)
+    M = random_counts(rng, 7, 3, R=2)
+    M /= M.sum(axis=1, keepdims=True)
+    t = ColumnTable.from_dense(M, background=True)
+    np.testing.assert_allclose(t.mean(), M, rtol=1e-14)
+    assert t.runs == 2 and t.cols == (7, 3) and np.all(t.base > 0)
+    plain = ColumnTable.from_dense(M, background=False)
+    np.testing.assert_allclose(plain.mean(), M, rtol=1e-14)
+    assert np.all(plain.base == 0) and plain.width == 7
+
+
+def test_a_table_from_sparse_slices_holds_only_their_nonzeros():
+    rng = np.random.default_rng(1)
+    S, U = 9, 2
+    B = np.where(rng.random((S, S, U)) < 0.3, rng.random((S, S, U)), 0.0)
+    B[0] += 1e-9
+    B /= B.sum(axis=0)
+    t = ColumnTable.from_slices([sp.csr_array(B[:, :, u]) for u in range(U)])
+    assert t.nnz == np.count_nonzero(B) and t.runs == 1
+    np.testing.assert_allclose(t.mean()[0], B, rtol=1e-15)
+
+
+def test_growing_selecting_and_assigning_keep_every_matrix():
+    rng = np.random.default_rng(2)
+    d = Dirichlet.from_counts(random_counts(rng, 6, 2, R=3), ndim=3, sparse=True)
+    t = d.table
+    before = t.counts()
+    t.grow(t.width + 5)
+    np.testing.assert_allclose(t.counts(), before, rtol=1e-15)
+    part = t.select(np.array([2, 0]))
+    np.testing.assert_allclose(part.counts(), before[[2, 0]], rtol=1e-15)
+    other = ColumnTable.flat(6, (6, 2), 2, 0.5)
+    t.assign(np.array([0, 1]), other)
+    np.testing.assert_allclose(t.counts()[:2], 0.5)
+    np.testing.assert_allclose(t.counts()[2], before[2], rtol=1e-15)
+
+
+@pytest.mark.parametrize("likelihood", ["identity", "sparse", "dense"])
+@pytest.mark.parametrize("ambiguity", [True, False])
+def test_planning_a_dirichlet_table_equals_dense_products_of_its_mean(likelihood, ambiguity):
+    rng = np.random.default_rng(3)
+    S, U, R = 11, 3, 4
+    counts = random_counts(rng, S, U, R=R)
+    d = Dirichlet.from_counts(counts, ndim=3, sparse=True)
+    A = np.where(rng.random((S, S)) < 0.3, rng.random((S, S)), 0.0) + np.eye(S)
+    A /= A.sum(axis=0)
+    A_in = {"identity": FullyObserved(S), "sparse": sp.csr_array(A), "dense": A}[likelihood]
+    A_dense = np.eye(S) if likelihood == "identity" else A
+    C = rng.dirichlet(np.ones(S), size=R)
+    G = dp_efe(A_in, d, C, 6, ambiguity=ambiguity)
+    want = dp_efe(
+        A_dense, counts / counts.sum(axis=1, keepdims=True), C, 6, ambiguity=ambiguity, exploit_structure=False
+    )
+    np.testing.assert_allclose(G, want, rtol=1e-12, atol=1e-12)
+
+
+def test_a_planner_writes_only_the_rows_it_plans_and_reads_each_runs_own_table():
+    rng = np.random.default_rng(4)
+    S, U, R, T = 8, 2, 5, 4
+    counts = random_counts(rng, S, U, R=R)
+    table = Dirichlet.from_counts(counts, ndim=3, sparse=True).table
+    planner = TablePlanner(table, shared_likelihood(FullyObserved(S), S))
+    log_c = np.log(rng.dirichlet(np.ones(S), size=R))
+    G = np.full((R, T, U, S), np.nan)
+    rows = np.array([3, 1])
+    planner.plan(rows, log_c[rows], T, 1.0, True, G)
+    assert np.all(np.isnan(G[[0, 2, 4]]))
+    for n in rows:
+        want = dp_efe(np.eye(S), counts[n] / counts[n].sum(axis=0), None, T, log_C=log_c[n], exploit_structure=False)
+        np.testing.assert_allclose(G[n], want, rtol=1e-12, atol=1e-12)
+
+
+def test_a_batch_of_runs_with_and_without_sparse_residuals_is_planned_as_each_alone():
+    rng = np.random.default_rng(5)
+    S, U = 70, 2
+    sparse_B = random_counts(rng, S, U, share=0.05)
+    dense_B = rng.random((S, S, U)) + 0.1
+    B = np.stack([sparse_B, dense_B, sparse_B * 2 + 1e-3])
+    B /= B.sum(axis=1, keepdims=True)
+    C = rng.dirichlet(np.ones(S))
+    G = dp_efe(np.eye(S), B, C, 5)
+    for n in range(3):
+        np.testing.assert_array_equal(G[n], dp_efe(np.eye(S), B[n], C, 5))
+
+
+def test_a_large_open_grid_is_planned_from_sparse_slices_towards_its_goal():
+    side, T = 151, 30
+    grid = Maze(np.zeros((side, side), dtype=bool), name="open")
+    center = grid.state_of(side // 2, side // 2)
+    task = GridTask(grid, center, step_penalty=-1e-3, max_steps=10**6)
+    S = task.num_states
+    C = np.zeros(S)
+    C[center] = 1.0
+    G = dp_efe(FullyObserved(S), task.transition_slices(), C, T)
+    assert G.shape == (T, 4, S) and np.all(np.isfinite(G))
+    # From a cell within reach, the first decision's best action moves one step closer to the goal.
+    rows, cols = grid.free_cells[:, 0], grid.free_cells[:, 1]
+    distance = np.abs(rows - side // 2) + np.abs(cols - side // 2)
+    deltas = np.array([[-1, 0], [1, 0], [0, 1], [0, -1]])
+    rng = np.random.default_rng(6)
+    for s in rng.choice(np.flatnonzero((distance > 0) & (distance < T)), size=200, replace=False):
+        u = int(np.argmin(efe_at_belief(G, _point(S, s), 0)))
+        r, c = grid.free_cells[s] + deltas[u]
+        assert abs(r - side // 2) + abs(c - side // 2) == distance[s] - 1
+
+
+def _point(S, s):
+    q = np.zeros(S)
+    q[s] = 1.0
+    return q
