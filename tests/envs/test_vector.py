@@ -283,3 +283,17 @@ def test_the_one_cell_maze_terminates_at_once() -> None:
     obs, rew, term, trunc, _ = env.step(np.array([0, 3]))
     assert term.all() and not trunc.any()
     np.testing.assert_array_equal(rew, 10.0)
+
+
+def test_make_vec_returns_the_vector_env_with_the_registered_time_out():
+    import gymnasium
+
+    import dpefe.envs
+
+    env = gymnasium.make_vec("dpefe/Maze11x11-Stochastic-v0", num_envs=3)
+    assert isinstance(env.unwrapped if hasattr(env, "unwrapped") else env, dpefe.envs.GridWorldVectorEnv)
+    assert env.num_envs == 3
+    assert env.unwrapped.task.max_steps == paper_task("maze-11x11").max_steps
+    assert env.unwrapped.task.variant == "paper"
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (3,)
