@@ -395,3 +395,16 @@ def test_tasks_are_values() -> None:
     assert paper_task(stochastic=True) != paper_task(stochastic=True, noise="reference")
     with pytest.raises(AttributeError):
         paper_task().goal = 3  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("variant", [{}, {"stochastic": True}, {"stochastic": True, "noise": "reference"}])
+def test_sparse_forms_of_the_true_model_equal_the_dense_ones(variant):
+    task = paper_task("maze-21x21", **variant)
+    B = task.transition_matrix()
+    for u, b in enumerate(task.transition_slices()):
+        np.testing.assert_array_equal(b.toarray(), B[:, :, u])
+    if task.variant == "reference":
+        with pytest.raises(ConfigError, match="noise"):
+            task.sparse_likelihood()
+    else:
+        np.testing.assert_array_equal(task.sparse_likelihood().toarray(), task.likelihood())

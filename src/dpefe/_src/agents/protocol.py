@@ -52,16 +52,6 @@ class AgentConfig:
         base = config if config is not None else cls()
         return dataclasses.replace(base, **options) if options else base
 
-    def as_dict(self) -> dict[str, Any]:
-        """The settings as plain values (enums as their values), e.g. for a results store."""
-        return {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
-
-
-def _plain(value: object) -> object:
-    if isinstance(value, checks.Choice):
-        return value.value
-    return value
-
 
 class Agent(ABC):
     """Base class of all agents: N runs, each with its own random stream.
