@@ -31,11 +31,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .efe import ambiguity, risk_csc, risk_identity
+from ..maths import LOG_FLOOR
+from .efe import preference_sums, state_efe
 
-__all__ = ["observe", "reset", "one_step_efe", "plan_efe", "table_change", "LOG_FLOOR"]
-
-LOG_FLOOR = 1e-16
+__all__ = ["observe", "reset", "one_step_efe", "plan_efe", "table_change"]
 
 
 @njit(cache=True, inline="always")
@@ -116,8 +115,7 @@ def _learn_column(counts, n, s, u, weight, post_bg, keep, post_states, post_vals
     """``b[:, s, u] += weight * post`` in place; returns the largest change of the column's mean."""
     base, total, fill, idx, val = counts
     t0, b0 = total[n, s, u], base[n, s, u]
-    f0 = fill[n, s, u]
-    f1 = f0
+    f1 = fill[n, s, u]
     mass = S * post_bg
     for j in range(keep):
         t = post_states[j]
@@ -287,8 +285,7 @@ def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambig
     for i in range(lo, hi):
         n = rows[i]
         lci = lc[n]
-        sum_lc = lci.sum()
-        r_lc = np.dot(rsum, lci) if a_kind == 1 else 0.0
+        sums = preference_sums(lci, rsum, a_kind)
         for u in range(U):
             bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, 0 if shared else n, acc, mark, touched)
             for j in range(nt):
@@ -296,12 +293,9 @@ def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambig
                 vals[j] = acc[t]
                 acc[t] = 0.0
                 mark[t] = 0
-            if a_kind == 0:
-                g = risk_identity(bgp, touched, vals, nt, 1.0, S, lci, sum_lc)
-            else:
-                g = risk_csc(bgp, touched, vals, nt, 1.0, a_csc, lci, r_lc, q, omark, otouched)
-            if with_ambiguity:
-                g += ambiguity(bgp, touched, vals, nt, 1.0, h, sum_h)
+            g = state_efe(
+                bgp, touched, vals, nt, 1.0, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, omark, otouched
+            )
             out[i, u] = g
 
 

@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-__all__ = ["xlogx", "risk_identity", "risk_csc", "ambiguity"]
+__all__ = ["xlogx", "risk_identity", "risk_csc", "ambiguity", "preference_sums", "state_efe"]
 
 
 @njit(cache=True, inline="always")
@@ -89,3 +90,23 @@ def ambiguity(x0, idx, val, n, scale, h, sum_h):  # pragma: no cover - compiled
     for j in range(n):
         a += scale * val[j] * h[idx[j]]
     return a
+
+
+@njit(cache=True, inline="always")
+def preference_sums(lc, rsum, a_kind):  # pragma: no cover - compiled
+    """``(sum_o log C_o, r . log C)`` of log-preferences ``lc [O]``, which the risks above take (the second only
+    for a known ``A``, ``a_kind`` 1, with row sums ``rsum``)."""
+    return lc.sum(), (np.dot(rsum, lc) if a_kind == 1 else 0.0)
+
+
+@njit(cache=True, inline="always")
+def state_efe(x0, idx, val, n, scale, S, a_kind, a_csc, lc, sums, h, sum_h, with_ambiguity, q, mark, touched):  # noqa: E501  # pragma: no cover
+    """Risk (``A = I`` for ``a_kind`` 0, else the known ``A`` of ``a_csc``) plus, ``with_ambiguity``, the ambiguity
+    of the background-plus-entries distribution (module docstring); ``sums`` from :func:`preference_sums`."""
+    if a_kind == 0:
+        g = risk_identity(x0, idx, val, n, scale, S, lc, sums[0])
+    else:
+        g = risk_csc(x0, idx, val, n, scale, a_csc, lc, sums[1], q, mark, touched)
+    if with_ambiguity:
+        g += ambiguity(x0, idx, val, n, scale, h, sum_h)
+    return g

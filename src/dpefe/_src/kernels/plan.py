@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .efe import ambiguity, risk_csc, risk_identity
+from .efe import preference_sums, state_efe
 
 __all__ = ["immediate_efe", "backward_induction"]
 
@@ -40,21 +40,16 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pr
         touched = np.zeros(O, dtype=np.int64)
         r = rows[i]
         lci = lc[i]
-        sum_lc = lci.sum()
-        r_lc = np.dot(rsum, lci) if a_kind == 1 else 0.0
+        sums = preference_sums(lci, rsum, a_kind)
         for s in range(S):
             for u in range(U):
                 inv = 1.0 / total[r, s, u]
                 x0 = base[r, s, u] * inv
-                n = fill[r, s, u]
-                ids = idx[r, s, u]
-                vs = val[r, s, u]
-                if a_kind == 0:
-                    g = risk_identity(x0, ids, vs, n, inv, S, lci, sum_lc)
-                else:
-                    g = risk_csc(x0, ids, vs, n, inv, a_csc, lci, r_lc, q, mark, touched)
-                if with_ambiguity:
-                    g += ambiguity(x0, ids, vs, n, inv, h, sum_h)
+                ids, vs = idx[r, s, u], val[r, s, u]
+                g = state_efe(
+                    x0, ids, vs, fill[r, s, u], inv, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, mark,
+                    touched,
+                )  # fmt: skip
                 out[i, u, s] = g
 
 

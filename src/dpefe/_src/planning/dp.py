@@ -108,10 +108,10 @@ def _plans(model: GenerativeModel, batch: tuple[int, ...], exploit_structure: bo
     if isinstance(B, ColumnTable) and likelihood is not None:
         return [(np.arange(R), TablePlanner(B, likelihood).plan)]
     dense_B = model.dense_B() if isinstance(B, ColumnTable) else B
-    own_B = dense_B[None] if dense_B.ndim == 3 else _per_run(dense_B, batch, 3)  # [1 or R, S, S, U]
+    own_B = dense_B[None] if dense_B.ndim == 3 else _flatten_runs(dense_B, batch, 3)  # [1 or R, S, S, U]
     A = None if likelihood is not None and likelihood.kind == 0 else model.dense_A()
     if A is not None and A.ndim > 2:
-        A = _per_run(A, batch, 2)
+        A = _flatten_runs(A, batch, 2)
     dense = _DensePlanner(A, np.broadcast_to(own_B, (R, *own_B.shape[1:])))
     if not exploit_structure or likelihood is None or model.num_states < SPARSE_MIN_STATES:
         return [(np.arange(R), dense.plan)]
@@ -130,7 +130,7 @@ def _plans(model: GenerativeModel, batch: tuple[int, ...], exploit_structure: bo
     return plans
 
 
-def _per_run(x: np.ndarray, batch: tuple[int, ...], ndim: int) -> np.ndarray:
+def _flatten_runs(x: np.ndarray, batch: tuple[int, ...], ndim: int) -> np.ndarray:
     """``x [..., *model axes]`` broadcast to ``batch`` and flattened to one run axis: ``[R, *model axes]``."""
     tail = x.shape[x.ndim - ndim :]
     return np.broadcast_to(x, batch + tail).reshape(-1, *tail)
