@@ -38,7 +38,7 @@ def test_run_prints_a_per_episode_summary_and_writes_the_store(tmp_path, capsys)
     lines = out.splitlines()
     header = next(i for i, line in enumerate(lines) if line.startswith("episode"))
     assert "dpefe score" in lines[header] and "random score" in lines[header]
-    assert [line.split()[0] for line in lines[header + 2 : header + 5]] == ["0", "1", "2"]
+    assert [line.split()[0] for line in lines[header + 2 : header + 5]] == ["1", "2", "3"]
     with sqlite3.connect(tmp_path / "results.sqlite") as db:
         rows = db.execute(
             "SELECT experiment, agent, seed, episode, steps, score, reached_goal FROM episodes ORDER BY agent, seed"
@@ -128,7 +128,11 @@ def test_list_shows_every_agent_with_one_line(capsys):
 
 def test_help_of_the_command_and_each_subcommand_says_what_it_does():
     for argv, phrase in (
-        (["--help"], "run agents on a grid world"),
+        (["--help"], "run a named experiment"),
+        (["--help"], "run every simulation of the paper"),
+        (["export", "--help"], "per-episode summary"),
+        (["report", "--help"], "write DIR/report.md"),
+        (["reproduce", "--help"], "Resumable"),
         (["run", "--help"], "resumes"),
         (["list", "--help"], "List the agents"),
     ):

@@ -31,9 +31,10 @@ def test_the_api_table_lists_exactly_the_public_names():
 
 
 def test_importing_dpefe_is_light():
-    code = "import sys, dpefe; print('gymnasium' in sys.modules, 'numba' in sys.modules)"
+    heavy = ("gymnasium", "numba", "matplotlib", "ray")
+    code = f"import sys, dpefe, dpefe._src.cli; print(*[m in sys.modules for m in {heavy!r}])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.split() == ["False", "False"]
+    assert out.split() == ["False"] * len(heavy)
     code = (
         "import sys, dpefe; dpefe.GridWorldEnv; "
         "print('gymnasium' in sys.modules, 'dpefe/Maze11x11-v0' in dpefe.ENV_IDS)"

@@ -28,7 +28,7 @@ from ._src.agents.forward import CAIFAgent, CAIFConfig, SIAgent, SIConfig
 from ._src.agents.protocol import Agent, AgentConfig
 from ._src.envs.maze import MAZE_NAMES, Maze, load_maze
 from ._src.envs.rules import ACTION_NAMES, EAST, NORTH, SOUTH, WEST, GridTask, Noise, Variant, paper_task
-from ._src.errors import ConfigError, InputError, IntractableError, ModelError
+from ._src.errors import ConfigError, ExperimentFailed, InputError, IntractableError, ModelError
 from ._src.inference import infer_states, predict_states
 from ._src.learning import update_desirability, z_learning_rate
 from ._src.maths import LOG_FLOOR, dirichlet_mean, entropy, kl_divergence, log_stable, softmax
@@ -48,7 +48,14 @@ _LAZY: dict[str, tuple[str, str]] = {
     "ENV_IDS": ("dpefe.envs", "ENV_IDS"),
     "Preset": ("dpefe._src.experiments.agents", "Preset"),
     "build_agent": ("dpefe._src.experiments.agents", "build_agent"),
-    "RunConfig": ("dpefe._src.experiments.config", "RunConfig"),
+    "Experiment": ("dpefe._src.experiments.config", "Experiment"),
+    "GoalChange": ("dpefe._src.experiments.config", "GoalChange"),
+    "CATALOGUE": ("dpefe._src.experiments.catalogue", "CATALOGUE"),
+    "paper_experiments": ("dpefe._src.experiments.catalogue", "paper_experiments"),
+    "Backend": ("dpefe._src.experiments.backends", "Backend"),
+    "reproduce": ("dpefe._src.experiments.reproduction", "reproduce"),
+    "write_report": ("dpefe._src.experiments.report", "write_report"),
+    "export_csv": ("dpefe._src.experiments.export", "export_csv"),
     "run_experiment": ("dpefe._src.experiments.orchestration", "run_experiment"),
     "run_seeds": ("dpefe._src.experiments.runner", "run_seeds"),
     "run_batch": ("dpefe._src.experiments.runner", "run_batch"),
@@ -103,6 +110,7 @@ __all__ = [
     "GridWorldVectorEnv",
     "InputError",
     "IntractableError",
+    "ExperimentFailed",
     "LOG_FLOOR",
     "MAZE_NAMES",
     "Maze",
@@ -118,7 +126,14 @@ __all__ = [
     "Refresh",
     "Replan",
     "ResultsStore",
-    "RunConfig",
+    "Experiment",
+    "GoalChange",
+    "CATALOGUE",
+    "paper_experiments",
+    "Backend",
+    "reproduce",
+    "write_report",
+    "export_csv",
     "RunResult",
     "RunSeeds",
     "SIAgent",

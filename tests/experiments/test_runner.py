@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from dpefe import ConfigError, GridWorldVectorEnv, RunConfig, paper_task, run_experiment, summarise
+from dpefe import ConfigError, Experiment, GridWorldVectorEnv, paper_task, run_experiment, summarise
 from dpefe._src.experiments.agents import build_agent
 from dpefe._src.experiments.runner import run_seeds
 from dpefe._src.experiments.store import ResultsStore
@@ -46,25 +46,25 @@ def test_different_seeds_give_different_runs():
 
 def test_an_experiment_resumes_from_the_runs_in_the_store(tmp_path):
     store = ResultsStore(tmp_path)
-    first = RunConfig(agents=("random", "q-learning"), seeds=2, episodes=3)
-    made = run_experiment(first, store)
+    first = Experiment(agents=("random", "q-learning"), seeds=2, episodes=3)
+    made = run_experiment(first, store).made
     assert {a: [r.seed for r in runs] for a, runs in made.items()} == {"random": [0, 1], "q-learning": [0, 1]}
-    before = store.episodes(first.experiment)
-    more = RunConfig(agents=("random", "q-learning"), seeds=4, episodes=3)
-    made = run_experiment(more, store)
+    before = store.episodes(first.label)
+    more = Experiment(agents=("random", "q-learning"), seeds=4, episodes=3)
+    made = run_experiment(more, store).made
     assert {a: [r.seed for r in runs] for a, runs in made.items()} == {"random": [2, 3], "q-learning": [2, 3]}
-    after = store.episodes(more.experiment)
+    after = store.episodes(more.label)
     assert set(before) <= set(after) and len(after) == 2 * 4 * 3
     again = run_experiment(more, store)
-    assert all(not runs for runs in again.values())
+    assert again.made == {} and again.already == {"random": 4, "q-learning": 4}
 
 
 def test_summary_reads_means_over_seeds_from_the_store(tmp_path):
     store = ResultsStore(tmp_path)
-    config = RunConfig(agents=("random",), seeds=3, episodes=2)
+    config = Experiment(agents=("random",), seeds=3, episodes=2)
     run_experiment(config, store)
-    (summary,) = summarise(store, config)
-    rows = store.episodes(config.experiment, "random")
+    (summary,) = summarise(store, config.label)
+    rows = store.episodes(config.label, "random")
     for e in range(2):
         steps = [r[4] for r in rows if r[3] == e]
         assert summary.mean_steps[e] == pytest.approx(np.mean(steps))
@@ -73,12 +73,12 @@ def test_summary_reads_means_over_seeds_from_the_store(tmp_path):
 
 def test_a_changed_configuration_under_the_same_name_is_refused_and_nothing_is_lost(tmp_path):
     store = ResultsStore(tmp_path)
-    run_experiment(RunConfig(agents=("random",), seeds=1, episodes=2), store)
+    run_experiment(Experiment(agents=("random",), seeds=1, episodes=2), store)
     kept = store.episodes()
     with pytest.raises(ConfigError):
-        run_experiment(RunConfig(agents=("random",), seeds=1, episodes=3), store)
+        run_experiment(Experiment(agents=("random",), seeds=1, episodes=3), store)
     with pytest.raises(ConfigError):
-        run_experiment(RunConfig(agents=("dpefe",), seeds=1, episodes=2, horizon=0), store)
+        run_experiment(Experiment(agents=("dpefe",), seeds=1, episodes=2, horizon=0), store)
     assert store.episodes() == kept
 
 
@@ -90,10 +90,16 @@ def test_a_changed_configuration_under_the_same_name_is_refused_and_nothing_is_l
         ("episodes", {"episodes": -1}),
         ("preset", {"preset": "fast"}),
         ("horizon", {"horizon": 0}),
-        ("agent", {"agents": ()}),
+        ("agents", {"agents": ()}),
+        ("agents", {"agents": ("dpefe", "dpefe")}),
+        ("noise", {"noise": "reference"}),
+        ("goal_change", {"goal_change": "whispered"}),
+        ("options.random", {"agents": ("dpefe",), "options": {"random": {}}}),
+        ("sweep.dpefe", {"sweep": {"dpefe": [1]}}),
+        ("sweep.dpefe.alpha", {"sweep": {"dpefe.alpha": []}}),
     ],
 )
 def test_bad_run_configuration_names_the_field(field, kwargs):
     with pytest.raises(ConfigError) as err:
-        RunConfig(**kwargs)
+        Experiment(**kwargs)
     assert err.value.field == field

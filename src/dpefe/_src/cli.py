@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from .errors import ExperimentFailed, InputError
 from .version import __version__
 
 EPILOG = "Run 'dpefe COMMAND --help' for the options of a command."
@@ -51,8 +51,6 @@ _positive, _non_negative = _whole_number(1), _whole_number(0)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .envs.maze import MAZE_NAMES
-
     parser = argparse.ArgumentParser(
         prog="dpefe",
         description="Active-inference agents in discrete (PO)MDPs with fast planning (DPEFE), "
@@ -62,14 +60,32 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dpefe {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
     commands.required = True
-
-    _add_run(commands, MAZE_NAMES)
-
+    _add_run(commands)
+    _add_reproduce(commands)
     lister = commands.add_parser(
-        "list", help="list the agents and environments", description="List the agents and environments."
+        "list",
+        help="list the agents, environments and named experiments",
+        description="List the agents, the environments and the paper's named experiments.",
     )
     lister.set_defaults(handler=_list)
-
+    export = commands.add_parser(
+        "export",
+        help="write a store's episodes and their summary as CSV",
+        description="Write every episode of DIR/results.sqlite to FILE and a per-episode summary (mean score, "
+        "its standard error, mean steps, goal rate over seeds) to FILE's stem + '-summary.csv'.",
+    )
+    export.add_argument("store", metavar="DIR", help="the directory holding results.sqlite")
+    export.add_argument("--csv", required=True, metavar="FILE", help="the episodes' CSV file")
+    export.add_argument("--experiment", default=None, metavar="NAME", help="only this experiment")
+    export.set_defaults(handler=_export)
+    report = commands.add_parser(
+        "report",
+        help="draw the figures and write report.md from a store",
+        description="Draw every figure the store DIR/results.sqlite supports into DIR/figures (PNG and SVG) and "
+        "write DIR/report.md: the scores, the paper's claims on them and the settings.",
+    )
+    report.add_argument("store", metavar="DIR", help="the directory holding results.sqlite")
+    report.set_defaults(handler=_report)
     bench = commands.add_parser(
         "bench",
         help="measure speed and memory (medians, spreads and ratios against baselines run alongside)",
@@ -83,63 +99,82 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _add_run(commands, maze_names) -> None:
+def _add_backend(command) -> None:
+    command.add_argument(
+        "--backend",
+        default="process",
+        choices=("serial", "process", "ray"),
+        help="where batches run: this process, a local process pool on all cores (default), or Ray",
+    )
+    command.add_argument("--workers", type=_positive, default=None, metavar="N", help="processes (default: all cores)")
+    command.add_argument("--address", default=None, help="the Ray cluster to join (--backend ray; default: local)")
+    command.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+#: Options of ``dpefe run`` that describe the task and agents; a named experiment or TOML file fixes them.
+_TASK_OPTIONS = ("env", "stochastic", "noise", "goal_change", "agent")
+
+
+def _add_run(commands) -> None:
     """The ``run`` command and its options."""
+    from .envs.maze import MAZE_NAMES
+
     run = commands.add_parser(
         "run",
-        help="run agents on a grid world for N seeds and print a per-episode summary",
-        description="Run agents on one of the paper's grid worlds for N seeds (stepped together as a batch), "
-        "print a per-episode summary (mean score, mean steps, share of runs reaching the goal) and store every "
-        "episode in DIR/results.sqlite. Runs already in the store are not run again, so an interrupted "
-        "command resumes where it stopped.",
+        help="run a named experiment, a TOML file, or agents on a maze, and print a per-episode summary",
+        description="Run a named experiment of the paper (see 'dpefe list'), an experiment TOML file, or agents "
+        "on one of the paper's mazes (--env ...) for N seeds; print a per-episode summary (mean score, mean steps, "
+        "share of runs reaching the goal) and store every episode in DIR/results.sqlite. Runs already in the "
+        "store are not run again, so an interrupted command resumes where it stopped.",
     )
-    run.add_argument("--env", default="maze-11x11", choices=maze_names, help="the maze (default: %(default)s)")
-    run.add_argument(
-        "--agent",
-        default=("dpefe",),
-        type=_parse_agents,
-        metavar="NAMES",
-        help="agent, or comma-separated agents, or 'all' (see 'dpefe list'; default: dpefe)",
-    )
-    run.add_argument("--stochastic", action="store_true", help="25%% transition and 25%% observation noise (POMDP)")
-    run.add_argument(
-        "--noise",
-        default="paper",
-        choices=("paper", "reference"),
-        help="noise model of --stochastic: the paper's POMDP or the published code's (default: %(default)s)",
-    )
-    run.add_argument(
-        "--goal-change",
-        type=_positive,
-        default=None,
-        metavar="K",
-        help="move the goal to a random cell every K episodes (the paper uses 10)",
-    )
-    run.add_argument(
-        "--preset",
-        default="paper",
-        choices=("paper", "reference"),
-        help="agent settings: this package's paper-faithful defaults or the published code's (default: paper)",
-    )
-    run.add_argument("--seeds", type=_positive, default=5, metavar="N", help="runs per agent (default: 5)")
-    run.add_argument("--seed-start", type=_non_negative, default=0, metavar="S", help="first seed (default: 0)")
-    run.add_argument("--episodes", type=_positive, default=20, metavar="M", help="episodes per run (default: 20)")
+    run.add_argument("experiment", nargs="?", default=None, metavar="EXPERIMENT", help="paper/NAME or FILE.toml")
+    run.add_argument("--env", default=None, choices=MAZE_NAMES, help="the maze (default: maze-11x11)")
+    run.add_argument("--agent", default=None, type=_parse_agents, metavar="NAMES",
+                     help="agent, or comma-separated agents, or 'all' (see 'dpefe list'; default: dpefe)")  # fmt: skip
+    run.add_argument("--stochastic", action="store_true", default=None, help="25%% / 25%% noise (a POMDP)")
+    run.add_argument("--noise", default=None, choices=("paper", "reference"),
+                     help="noise model of --stochastic: the paper's POMDP or the published code's")  # fmt: skip
+    run.add_argument("--goal-change", type=_positive, default=None, metavar="K",
+                     help="move the goal to a random cell every K episodes (the paper uses 10)")  # fmt: skip
+    run.add_argument("--preset", default=None, choices=("paper", "reference"),
+                     help="agent settings: this package's paper-faithful defaults or the published code's")  # fmt: skip
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="settings",
+                     help="set a field (episodes=10) or an agent option (dpefe.alpha=16); repeatable")  # fmt: skip
+    run.add_argument("--seeds", type=_positive, default=None, metavar="N", help="runs per agent (default: 5)")
+    run.add_argument("--seed-start", type=_non_negative, default=None, metavar="S", help="first seed (default: 0)")
+    run.add_argument("--episodes", type=_positive, default=None, metavar="M", help="episodes per run (default: 20)")
     run.add_argument("--horizon", type=_positive, default=None, metavar="T", help="planning horizon of dpefe/caif/si")
-    run.add_argument(
-        "--batch-size", type=_positive, default=None, metavar="K", help="runs stepped together (default: all)"
-    )
+    run.add_argument("--batch-size", type=_positive, default=None, metavar="K", help="runs stepped together")
     run.add_argument("--out", default="runs", metavar="DIR", help="where results.sqlite is kept (default: runs)")
     run.add_argument("--name", default=None, help="experiment name in the store (default: from the task)")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_backend(run)
     run.set_defaults(handler=_run)
+
+
+def _add_reproduce(commands) -> None:
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="run every simulation of the paper, draw its figures and write a report",
+        description="Run every named experiment of the paper (100 seeds x 50 episodes; --quick: a few seeds and "
+        "12 episodes, about two minutes), measure the planners' complexity, draw every figure into DIR/figures and "
+        "write DIR/report.md. Resumable: finished runs in DIR/results.sqlite are not run again.",
+    )
+    reproduce.add_argument("--quick", action="store_true", help="a few seeds and episodes per experiment")
+    reproduce.add_argument("--preset", default="paper", choices=("paper", "reference"),
+                           help="the paper's agents with this package's defaults, or the published code's")  # fmt: skip
+    reproduce.add_argument("--out", default=None, metavar="DIR",
+                           help="output directory (default: reproduction, or reproduction-quick)")  # fmt: skip
+    _add_backend(reproduce)
+    reproduce.set_defaults(handler=_reproduce)
 
 
 def _list(args: argparse.Namespace) -> int:
     from .agents import AGENTS
     from .envs.maze import MAZE_NAMES
     from .envs.rules import paper_task
+    from .experiments.catalogue import CATALOGUE
 
-    print("agents:")
+    print("agents (--agent):")
     width = max(len(n) for n in AGENTS)
     for name, cls in AGENTS.items():
         print(f"  {name:<{width}}  {cls.summary}")
@@ -150,6 +185,10 @@ def _list(args: argparse.Namespace) -> int:
             f"  {name}  {task.num_states} free cells, goal {task.goal}, "
             f"step penalty {task.step_penalty:g}, time-out {task.max_steps}"
         )
+    print("experiments (dpefe run NAME; every one: dpefe reproduce):")
+    width = max(len(n) for n in CATALOGUE)
+    for name, entry in CATALOGUE.items():
+        print(f"  {name:<{width}}  {entry.description}")
     return 0
 
 
@@ -159,53 +198,172 @@ def _bench(args: argparse.Namespace) -> int:
     return bench_main(args=args)
 
 
-def _run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+def _experiments_of(args: argparse.Namespace) -> list:
+    """The experiments ``dpefe run`` was asked for, with the command line's settings applied."""
+    from .errors import ConfigError
+    from .experiments.catalogue import CATALOGUE, paper_experiments
+    from .experiments.config import Experiment, load_toml
 
-    from .experiments.config import RunConfig
+    given = [o for o in _TASK_OPTIONS if getattr(args, o) is not None]
+    if args.experiment is None:
+        fields = {"env": args.env or "maze-11x11", "stochastic": bool(args.stochastic), "noise": args.noise or "paper"}
+        fields.update(goal_change_every=args.goal_change, agents=args.agent or ("dpefe",))
+        experiments = [Experiment.from_mapping(fields)]
+    elif given:
+        raise ConfigError(given[0].replace("_", "-"), f"is fixed by {args.experiment}; use --set to change a field")
+    elif args.experiment in CATALOGUE:
+        experiments = paper_experiments(args.experiment, args.preset or "paper")
+    elif args.experiment.endswith(".toml") or Path(args.experiment).is_file():
+        experiments = load_toml(args.experiment)
+    else:
+        raise ConfigError("experiment", f"{args.experiment!r} is neither a named experiment nor a TOML file")
+    overrides = {
+        k: v
+        for k, v in (
+            ("preset", args.preset), ("seeds", args.seeds), ("seed_start", args.seed_start),
+            ("episodes", args.episodes), ("horizon", args.horizon), ("batch_size", args.batch_size),
+            ("name", args.name),
+        )
+        if v is not None
+    }  # fmt: skip
+    if "name" in overrides and len(experiments) > 1:
+        raise ConfigError("name", f"{args.experiment} holds {len(experiments)} experiments; --name names one")
+    return [Experiment.from_mapping({**e.to_mapping(), **overrides}).with_settings(args.settings) for e in experiments]
+
+
+class _Bar:
+    """A progress bar over episodes (with an estimate of the time left) that also shows agent-steps per second,
+    refreshed while an episode is under way."""
+
+    def __init__(self, quiet: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=0, unit="ep", disable=quiet, file=sys.stderr, leave=False, dynamic_ncols=True)
+        self.steps, self.start = 0, time.perf_counter()
+
+    def add(self, label: str, episodes: int) -> None:
+        self.bar.set_description(label)
+        self.bar.total = (self.bar.total or 0) + episodes
+        self.bar.refresh()
+
+    def on_steps(self, n: int) -> None:
+        self.steps += n
+        rate = self.steps / max(time.perf_counter() - self.start, 1e-9)
+        self.bar.set_postfix_str(f"{self.steps:,} agent-steps, {rate:,.0f}/s")
+
+    def progress(self):
+        from .experiments.backends import Progress
+
+        return Progress(steps=self.on_steps, episodes=self.bar.update)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _run(args: argparse.Namespace) -> int:
     from .experiments.orchestration import run_experiment
     from .experiments.store import ResultsStore
     from .experiments.summary import summarise
 
-    config = RunConfig(
-        env=args.env,
-        stochastic=args.stochastic,
-        noise=args.noise,
-        goal_change_every=args.goal_change,
-        agents=args.agent,
-        preset=args.preset,
-        seeds=args.seeds,
-        seed_start=args.seed_start,
-        episodes=args.episodes,
-        horizon=args.horizon,
-        batch_size=args.batch_size,
-        name=args.name,
-    )
+    experiments = _experiments_of(args)
     store = ResultsStore(Path(args.out))
-    task = config.task()
-    print(
-        f"experiment {config.experiment}: {config.env} ({task.variant}, {task.num_states} states), "
-        f"agents {', '.join(config.agents)} ({config.preset} preset), {config.seeds} seeds x "
-        f"{config.episodes} episodes -> {store.path}"
-    )
-    bar = tqdm(total=0, unit="episode", disable=args.quiet, file=sys.stderr, leave=False)
-
-    def on_agent(agent: str, todo: int) -> None:
-        bar.set_description(agent)
-        bar.total = (bar.total or 0) + todo * config.episodes
-        bar.refresh()
-        if todo < config.seeds:
-            print(f"{agent}: {config.seeds - todo} of {config.seeds} runs already in the store")
-
     start = time.perf_counter()
+    for experiment in experiments:
+        task = experiment.task()
+        print(
+            f"experiment {experiment.label}: {experiment.env} ({task.variant}, {task.num_states} states), "
+            f"agents {', '.join(experiment.agents)} ({experiment.preset} preset), {experiment.seeds} seeds x "
+            f"{experiment.episodes} episodes -> {store.path}"
+        )
+        bar = _Bar(args.quiet)
+
+        def planned(experiment, outcome, todo, bar=bar) -> None:  # noqa: ANN001
+            bar.add(experiment.label, todo * experiment.episodes)
+            for label, already in outcome.already.items():
+                if already:
+                    print(f"{label}: {already} of {experiment.seeds} runs already in the store")
+
+        try:
+            run_experiment(
+                experiment,
+                store,
+                backend=args.backend,
+                workers=args.workers,
+                address=args.address,
+                progress=bar.progress(),
+                on_plan=planned,
+            )
+        finally:
+            bar.close()
+        _print_summary(summarise(store, experiment.label, seeds=experiment.seed_list()))
+    print(f"done in {time.perf_counter() - start:.1f} s; results in {store.path}")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from .experiments.reproduction import reproduce
+
+    out = Path(args.out or ("reproduction-quick" if args.quick else "reproduction"))
+    bar = _Bar(args.quiet)
+    start = time.perf_counter()
+
+    def on_experiment(experiment, outcome, todo) -> None:  # noqa: ANN001
+        bar.add(experiment.label, todo * experiment.episodes)
+
     try:
-        run_experiment(config, store, on_episodes=bar.update, on_agent=on_agent)
+        report = reproduce(
+            out,
+            preset=args.preset,
+            quick=args.quick,
+            backend=args.backend,
+            workers=args.workers,
+            address=args.address,
+            progress=bar.progress(),
+            on_experiment=on_experiment,
+        )
     finally:
         bar.close()
-    seconds = time.perf_counter() - start
-    _print_summary(summarise(store, config))
-    print(f"done in {seconds:.1f} s; results in {store.path}")
+    _print_claims(report)
+    print(f"done in {time.perf_counter() - start:.1f} s; report in {report}, figures in {out / 'figures'}")
     return 0
+
+
+def _print_claims(report: Path) -> None:
+    from .experiments.report import judge_claims
+    from .experiments.store import ResultsStore
+
+    verdict = {True: "held", False: "not held", None: "not measured"}
+    for claim in judge_claims(ResultsStore(report.parent)):
+        print(f"  {verdict[claim.held]:>12}: {claim.text}")
+
+
+def _export(args: argparse.Namespace) -> int:
+    from .experiments.export import export_csv
+
+    episodes, summary = export_csv(_existing_store(args.store), args.csv, experiment=args.experiment)
+    print(f"wrote {episodes} and {summary}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from .experiments.report import write_report
+    from .experiments.reproduction import draw_figures
+
+    store = _existing_store(args.store)
+    figures = draw_figures(store, Path(args.store) / "figures")
+    path = write_report(store, Path(args.store) / "report.md", figures, title=f"Results in {args.store}")
+    _print_claims(path)
+    print(f"report in {path}")
+    return 0
+
+
+def _existing_store(directory: str):
+    from .errors import ConfigError
+    from .experiments.store import STORE_NAME, ResultsStore
+
+    if not (Path(directory) / STORE_NAME).is_file():
+        raise ConfigError("store", f"{directory} holds no {STORE_NAME}")
+    return ResultsStore(directory)
 
 
 def _print_summary(summaries) -> None:
@@ -218,7 +376,7 @@ def _print_summary(summaries) -> None:
         cells = "".join(
             f" | {s.mean_score[e]:>16.3f} {s.mean_steps[e]:>9.1f} {s.goal_rate[e]:>5.0%}" for s in summaries
         )
-        print(f"{e:>7}{cells}")
+        print(f"{e + 1:>7}{cells}")
     last = min(10, len(summaries[0].mean_score))
     print(f"\nlast {last} episodes, mean over seeds and episodes:")
     for s in summaries:
@@ -237,6 +395,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"dpefe: error: {exc}", file=sys.stderr)
         return 2
+    except ExperimentFailed as exc:
+        print(f"dpefe: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(
             "dpefe: interrupted; finished runs are in the store and the next run resumes from them",

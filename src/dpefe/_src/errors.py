@@ -6,7 +6,7 @@ Every user mistake (a bad array, an unknown maze, a bad configuration field) rai
 
 from __future__ import annotations
 
-__all__ = ["InputError", "ModelError", "ConfigError", "IntractableError"]
+__all__ = ["InputError", "ModelError", "ConfigError", "IntractableError", "ExperimentFailed"]
 
 
 class InputError(ValueError):
@@ -28,3 +28,7 @@ class ConfigError(InputError):
 
 class IntractableError(InputError):
     """A planning problem is too large to compute in the memory available (and ``force`` was not given)."""
+
+
+class ExperimentFailed(RuntimeError):
+    """Some batches of an experiment raised; their runs are marked ``failed`` in the store, the others are kept."""

@@ -13,6 +13,11 @@ part   known                                                learned
 ``D``  an array (default uniform)                           a :class:`Dirichlet`, updated with each first belief
 =====  ===================================================  ====================================================
 
+A goal that moves is either *told* (:meth:`ActiveInferenceAgent.tell_goal`: the preference follows it) or
+*discovered*: an agent that learned its goal from reaching it stops preferring it once it has seen that outcome
+``goal_doubt`` times in one episode without the episode ending (the goal is no longer there), and learns the
+new goal when it reaches it.
+
 Each run gets its own copy of the learned parts. Per step (Algorithm 1): the prior ``B[:, :, u] @ qs`` and the
 observation give the posterior (eq. 8); ``b[:, :, u] += lr * outer(qs_t, qs_{t-1})`` and
 ``a += lr * outer(onehot(o_t), qs_t)`` (eq. 11, eq. 13), where ``u`` is the action taken. The means
@@ -70,6 +75,9 @@ class ActiveInferenceConfig(AgentConfig):
         alpha: action precision, ``P(u) = softmax(log E - alpha * G(u))`` (the paper's footnote to eq. 31).
         engine: ``"auto"`` (default: compiled kernels on sparse tables when the model allows it), ``"sparse"``
             or ``"dense"`` (numpy on dense arrays, ``S * S * U`` numbers per run).
+        goal_doubt: an agent that learned its goal by reaching it stops preferring it after seeing that outcome
+            this many times in one episode without the episode ending (default 3, so that a noisy observation
+            of the goal is not taken for a moved goal; 0: never).
     """
 
     learning_rate: float = 1.0
@@ -78,6 +86,7 @@ class ActiveInferenceConfig(AgentConfig):
     belief_tolerance: float = 1e-12
     alpha: float = 1.0
     engine: Engine = Engine.AUTO
+    goal_doubt: int = 3
 
     def __post_init__(self) -> None:
         _set(self, "learning_rate", checks.positive("learning_rate", self.learning_rate))
@@ -86,6 +95,7 @@ class ActiveInferenceConfig(AgentConfig):
         _set(self, "belief_tolerance", checks.probability("belief_tolerance", self.belief_tolerance, below_one=True))
         _set(self, "alpha", checks.precision("alpha", self.alpha))
         _set(self, "engine", checks.choice("engine", self.engine, Engine))
+        _set(self, "goal_doubt", checks.whole_number("goal_doubt", self.goal_doubt))
 
 
 def _set(config: object, name: str, value: object) -> None:
@@ -102,6 +112,7 @@ class ActiveInferenceAgent(Agent):
     """
 
     Config = ActiveInferenceConfig
+    can_be_told = True
     #: The engine ``engine="auto"`` picks when the model allows the sparse one.
     auto_engine: ClassVar[Engine] = Engine.SPARSE
 
@@ -128,6 +139,8 @@ class ActiveInferenceAgent(Agent):
             auto=self.auto_engine,
         )
         self.learns_goal = model.log_C is None
+        self._learned_goal = np.full(N, -1, dtype=np.intp)  # the outcome a run learned as its goal (-1: none)
+        self._doubt = np.zeros(N, dtype=np.int64)  # visits this episode to the learned goal that did not end it
         log_C = np.full(self.num_obs, -np.log(self.num_obs)) if model.log_C is None else model.log_C
         self.log_C = np.array(np.broadcast_to(log_C, (N, self.num_obs)), dtype=float)
         self.d = None
@@ -177,7 +190,7 @@ class ActiveInferenceAgent(Agent):
     @property
     def nbytes(self) -> int:
         """Bytes of the arrays the agent holds for its runs (engine, preferences, per-run state)."""
-        own = (self.log_C, self.t, self.total_steps, self.model_version, self._drift)
+        own = (self.log_C, self.t, self.total_steps, self.model_version, self._drift, self._learned_goal, self._doubt)
         return self.engine.nbytes + sum(x.nbytes for x in own) + (0 if self.d is None else self.d.nbytes)
 
     def log_preferences(self, rows: np.ndarray) -> np.ndarray:
@@ -192,6 +205,33 @@ class ActiveInferenceAgent(Agent):
             raise ConfigError("C", f"expected shape [{self.num_obs}], got {C_.shape}")
         self.log_C[rows] = log_stable(C_)
         self.model_version[rows] += 1
+
+    def tell_goal(self, goals: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """A told goal change: the preference of ``rows`` follows the goal to the outcomes ``goals [k]``.
+
+        A run's most preferred outcome swaps its ``log C`` with the new goal's, so a one-hot ``C`` or a
+        ``softmax(100 * onehot)`` moves whole; a run with no preference yet (uniform ``C``) prefers the goal one-hot.
+        From then on the agent is given its goals: it no longer learns or doubts them.
+        """
+        rows = self.rows(rows)
+        goals = self._indices("goals", goals, rows.size, self.num_obs)
+        self.learns_goal = False
+        self._learned_goal[rows] = -1
+        log_C = self.log_C[rows]
+        best = np.argmax(log_C, axis=1)
+        moved = best != goals
+        flat = log_C.max(axis=1) == log_C.min(axis=1)
+        r = np.arange(rows.size)
+        swap = moved & ~flat
+        log_C[r[swap], best[swap]], log_C[r[swap], goals[swap]] = (
+            log_C[r[swap], goals[swap]],
+            log_C[r[swap], best[swap]],
+        )
+        log_C[flat] = log_stable(onehot(goals[flat], self.num_obs))
+        changed = rows[moved | flat]
+        if changed.size:
+            self.log_C[rows] = log_C
+            self.model_version[changed] += 1
 
     def _note_change(self, rows: np.ndarray, change: np.ndarray) -> None:
         """Add ``change`` (the largest move of a mean this refresh) to each row's drift since its model version
@@ -211,6 +251,7 @@ class ActiveInferenceAgent(Agent):
         if self.d is not None:
             self.d[rows] += self.config.learning_rate * self.engine.qs[rows]
         self.t[rows] = 0
+        self._doubt[rows] = 0
         self._start_episode(rows, obs)
 
     def act(self, rows: np.ndarray | None = None) -> np.ndarray:
@@ -246,16 +287,29 @@ class ActiveInferenceAgent(Agent):
     def _learn_preferences(
         self, rows: np.ndarray, obs: np.ndarray, rewards: np.ndarray, terminated: np.ndarray
     ) -> None:
-        """Algorithm 1: on reaching the goal (a terminal step with a positive reward), ``C = onehot(o_goal)``."""
+        """Algorithm 1: on reaching the goal (a terminal step with a positive reward), ``C = onehot(o_goal)``; a
+        learned goal seen ``goal_doubt`` times in an episode without it ending is forgotten (``C`` uniform)."""
         if not self.learns_goal:
             return
+        doubt = self.config.goal_doubt
+        if doubt:
+            seen = ~terminated & (obs == self._learned_goal[rows])
+            if np.any(seen):
+                r = rows[seen]
+                self._doubt[r] += 1
+                gone = r[self._doubt[r] >= doubt]
+                if gone.size:
+                    self.log_C[gone] = -np.log(self.num_obs)
+                    self._learned_goal[gone] = -1
+                    self.model_version[gone] += 1
         reached = terminated & (rewards > 0)
         if not np.any(reached):
             return
         r, o = rows[reached], obs[reached]
-        new = self.log_C[r, o] < 0.0
+        new = self._learned_goal[r] != o
         if np.any(new):
             self.log_C[r[new]] = log_stable(onehot(o[new], self.num_obs))
+            self._learned_goal[r[new]] = o[new]
             self.model_version[r[new]] += 1
 
     def _start_episode(self, rows: np.ndarray, obs: np.ndarray) -> None:

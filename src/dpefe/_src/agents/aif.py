@@ -87,6 +87,7 @@ class AIFT1Agent(ActiveInferenceAgent):
     summary = "AIF (T = 1): one-step active inference with preferences C learned by Z-learning"
     Config = AIFConfig
     config: AIFConfig
+    can_be_told = False
 
     def __init__(
         self, model: GenerativeModel, *, seeds: Sequence[SeedLike], config: AIFConfig | None = None, **options
@@ -156,6 +157,9 @@ class AIFT1Agent(ActiveInferenceAgent):
 
     def set_preferences(self, C: np.ndarray, rows: np.ndarray | None = None) -> None:
         raise ConfigError("C", "AIF (T = 1) learns its preference; it cannot be told one")
+
+    def tell_goal(self, goals: np.ndarray, rows: np.ndarray | None = None) -> None:
+        raise ConfigError("goal_change", "AIF (T = 1) learns its preference; it cannot be told a goal")
 
     def reset(self, observations: np.ndarray, rows: np.ndarray | None = None) -> None:
         rows = self.rows(rows)

@@ -68,6 +68,9 @@ class Agent(ABC):
     summary: ClassVar[str] = ""
     #: The agent's settings class.
     Config: ClassVar[type[AgentConfig]] = AgentConfig
+    #: Whether :meth:`tell_goal` gives the agent a moved goal (agents with a preference ``C`` over outcomes);
+    #: the others find a moved goal from their rewards.
+    can_be_told: ClassVar[bool] = False
 
     def __init__(self, num_obs: int, num_actions: int, *, seeds: Sequence[SeedLike]) -> None:
         self.num_obs = checks.whole_number("num_obs", num_obs, low=1)
@@ -102,6 +105,10 @@ class Agent(ABC):
 
     def end_episode(self, rows: np.ndarray | None = None) -> None:  # noqa: B027 - optional hook
         """The episode is over in ``rows``; agents that learn at the end of a trial do it here."""
+
+    def tell_goal(self, goals: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """The goal of ``rows`` is now the outcome ``goals [k]`` (a told goal change; see :attr:`can_be_told`)."""
+        raise ConfigError("goal_change", f"{type(self).__name__} has no preference to be told a goal")
 
     def _indices(self, name: str, values: np.ndarray, k: int, high: int) -> np.ndarray:
         """``values`` as ``k`` integers in ``0..high-1``, or ConfigError naming ``name``."""

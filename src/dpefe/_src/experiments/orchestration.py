@@ -1,64 +1,157 @@
-"""Running an experiment: every (agent, seed) of a :class:`~dpefe._src.experiments.config.RunConfig` not yet
-finished in the store, a batch of seeds at a time, each run written as soon as it finishes."""
+"""Running an experiment: every run (unit, seed) not yet finished in the store, in batches on a backend, each
+run written to the store by this process as soon as its batch returns it."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
-from ..envs.vector import GridWorldVectorEnv
+from ..errors import ExperimentFailed
 from .agents import build_agent
-from .config import RunConfig
-from .runner import RunResult, run_seeds
+from .backends import Backend, Batch, Progress, default_workers, execute
+from .config import Experiment, Unit
+from .runner import RunResult
 from .store import ResultsStore
 
-__all__ = ["run_experiment"]
+__all__ = ["run_experiment", "run_experiments", "plan_batches", "Outcome", "check_units"]
 
 
-def run_experiment(
-    config: RunConfig,
+@dataclass
+class Outcome:
+    """What :func:`run_experiment` did: the runs it made now, by unit label, and the runs already stored."""
+
+    made: dict[str, list[RunResult]] = field(default_factory=dict)
+    already: dict[str, int] = field(default_factory=dict)
+
+
+def check_units(experiment: Experiment) -> None:
+    """Build every unit's agent for one seed, so that a bad option is refused before anything runs or is stored."""
+    task = experiment.task()
+    for unit in experiment.units():
+        try:
+            build_agent(unit.agent, task, [0], preset=experiment.preset, **unit.options)
+        except ValueError as exc:
+            field_name = getattr(exc, "field", None)
+            if field_name is None or field_name in ("agent", "preset"):
+                raise
+            from ..errors import ConfigError
+
+            raise ConfigError(f"{unit.agent}.{field_name}", exc.problem) from None  # type: ignore[attr-defined]
+
+
+#: The fewest seeds a parallel backend puts in one batch when it splits a unit (below this, batch steps cost
+#: more in per-call overhead than a second core saves).
+MIN_SPLIT = 16
+
+
+def plan_batches(
+    experiment: Experiment, todo: list[tuple[Unit, list[int]]], backend: Backend, workers: int
+) -> list[Batch]:
+    """Split each unit's seeds into batches: ``experiment.batch_size`` seeds each, or else one batch per unit
+    (serial, or a unit of fewer than ``2 * MIN_SPLIT`` seeds) or one per worker (parallel backends)."""
+    batches = []
+    for unit, seeds in todo:
+        if not seeds:
+            continue
+        if experiment.batch_size is not None:
+            size = experiment.batch_size
+        elif backend is Backend.SERIAL:
+            size = len(seeds)
+        else:
+            size = max(MIN_SPLIT, math.ceil(len(seeds) / workers))
+        batches += [Batch(experiment, unit, tuple(seeds[i : i + size])) for i in range(0, len(seeds), size)]
+    return batches
+
+
+def _cost(batch: Batch) -> float:
+    """A rough cost of a batch, to start the longest first: its task's states times its time-out."""
+    task = batch.experiment.task()
+    return task.num_states * task.max_steps * batch.experiment.episodes
+
+
+def run_experiment(experiment: Experiment, store: ResultsStore, **options) -> Outcome:
+    """Run every (unit, seed) of ``experiment`` not yet finished in ``store``; see :func:`run_experiments`."""
+    return run_experiments([experiment], store, **options)[0]
+
+
+def run_experiments(
+    experiments: Sequence[Experiment],
     store: ResultsStore,
     *,
-    on_episodes: Callable[[int], None] | None = None,
-    on_agent: Callable[[str, int], None] | None = None,
-) -> dict[str, list[RunResult]]:
-    """Run every (agent, seed) of ``config`` not yet finished in ``store``; return the runs made now.
+    backend: Backend | str = Backend.SERIAL,
+    workers: int | None = None,
+    address: str | None = None,
+    progress: Progress | None = None,
+    on_plan: Callable[[Experiment, Outcome, int], None] | None = None,
+) -> list[Outcome]:
+    """Run every (unit, seed) of ``experiments`` not yet finished in ``store``, all batches on one backend
+    (the costliest first), each run written to the store as its batch returns.
 
     Args:
-        on_episodes: called with the number of episodes just finished (progress).
-        on_agent: called with each agent's name and the number of runs it still has to make, before they start.
+        backend: ``"serial"``, ``"process"`` or ``"ray"`` (see :mod:`dpefe._src.experiments.backends`).
+        workers: processes (or local Ray CPUs); default all cores.
+        address: a Ray cluster's address.
+        progress: callbacks for agent-steps and episodes as they happen.
+        on_plan: called for each experiment before anything runs, with the outcome so far (runs already
+            stored) and the number of runs to make.
+    Returns:
+        One outcome per experiment.
+    Raises:
+        ConfigError: for a bad option (before anything is stored).
+        ExperimentFailed: when a batch raised (after every other batch has run and been stored).
     """
-    task = config.task()
-    store.register_experiment(config.experiment, config.task_config())
-    for agent in config.agents:  # check every agent and its options before running any
-        store.register_agent(config.experiment, agent, config.agent_config(agent))
-        build_agent(agent, task, [0], preset=config.preset, **config.agent_config(agent)["options"])
-    made: dict[str, list[RunResult]] = {}
-    for agent in config.agents:
-        done = store.finished_seeds(config.experiment, agent)
-        todo = [s for s in config.seed_list() if s not in done]
-        if on_agent is not None:
-            on_agent(agent, len(todo))
-        options = config.agent_config(agent)["options"]
+    from .. import checks
 
-        def write(result: RunResult, agent: str = agent) -> None:
+    backend = checks.choice("backend", backend, Backend)
+    for experiment in experiments:
+        check_units(experiment)
+    outcomes, batches = [], []
+    for experiment in experiments:
+        outcome, todo = _register(experiment, store)
+        outcomes.append(outcome)
+        if on_plan is not None:
+            on_plan(experiment, outcome, sum(len(s) for _, s in todo))
+        batches += plan_batches(experiment, todo, backend, workers or default_workers())
+    batches.sort(key=_cost, reverse=True)
+    by_experiment = {id(e): o for e, o in zip(experiments, outcomes, strict=True)}
+    for b in batches:
+        store.mark_running(b.experiment.label, b.unit.label, b.seeds, b.experiment.unit_config(b.unit))
+    failures: list[str] = []
+
+    def on_result(batch: Batch, results: list[RunResult]) -> None:
+        exp = batch.experiment
+        for r in results:
             store.write_run(
-                config.experiment,
-                agent,
-                result.seed,
-                result.episodes,
-                seconds=result.seconds,
-                preset=config.preset,
-            )
+                exp.label, batch.unit.label, r.seed, r.episodes, seconds=r.seconds, preset=exp.preset.value,
+                config=exp.unit_config(batch.unit), steps=r.steps, preferences=r.preferences,
+            )  # fmt: skip
+        by_experiment[id(exp)].made.setdefault(batch.unit.label, []).extend(results)
 
-        made[agent] = run_seeds(
-            lambda n: GridWorldVectorEnv(task, n),
-            lambda seeds, agent=agent, options=options: build_agent(
-                agent, task, seeds, preset=config.preset, **options
-            ),
-            todo,
-            episodes=config.episodes,
-            batch_size=config.batch_size,
-            on_run=write,
-            on_episodes=on_episodes,
-        )
-    return made
+    def on_error(batch: Batch, exc: BaseException) -> None:
+        message = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        store.mark_failed(batch.experiment.label, batch.unit.label, batch.seeds, message)
+        failures.append(f"{batch.experiment.label} {batch.unit.label} seeds {batch.seeds[0]}..: {message}")
+
+    execute(
+        batches, backend, on_result=on_result, on_error=on_error, progress=progress, workers=workers, address=address
+    )
+    if failures:
+        raise ExperimentFailed(f"{len(failures)} batch(es) failed, first: {failures[0]}")
+    return outcomes
+
+
+def _register(experiment: Experiment, store: ResultsStore) -> tuple[Outcome, list[tuple[Unit, list[int]]]]:
+    """Register the experiment and its units in the store; the runs already finished and the seeds to run."""
+    name = experiment.label
+    store.register_experiment(name, experiment.task_config())
+    units = experiment.units()
+    for unit in units:
+        store.register_agent(name, unit.label, experiment.unit_config(unit))
+    outcome, todo = Outcome(), []
+    for unit in units:
+        done = store.finished_seeds(name, unit.label)
+        seeds = [s for s in experiment.seed_list() if s not in done]
+        todo.append((unit, seeds))
+        outcome.already[unit.label] = experiment.seeds - len(seeds)
+    return outcome, todo

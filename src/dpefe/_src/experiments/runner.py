@@ -24,11 +24,18 @@ __all__ = ["run_batch", "run_seeds", "RunResult"]
 
 @dataclass(frozen=True)
 class RunResult:
-    """The episodes of one finished run."""
+    """One finished run: its episodes, its share of the batch's wall time, its agent-steps and (if kept) the
+    agent's final preference ``C [O]``."""
 
     seed: int
     episodes: list[EpisodeRow]
     seconds: float
+    steps: int = 0
+    preferences: np.ndarray | None = None
+
+
+#: Seconds between two calls of ``on_steps``.
+HEARTBEAT = 0.5
 
 
 def run_batch(
@@ -38,8 +45,11 @@ def run_batch(
     seeds: Sequence[int],
     env_seeds: Sequence[int],
     episodes: int,
+    tell_goals: bool = False,
+    keep_preferences: bool = False,
     on_run: Callable[[RunResult], None] | None = None,
     on_episodes: Callable[[int], None] | None = None,
+    on_steps: Callable[[int], None] | None = None,
 ) -> list[RunResult]:
     """Run ``episodes`` episodes in each of the ``N`` runs of ``agent`` on the N copies of ``env``.
 
@@ -49,19 +59,29 @@ def run_batch(
         agent: an agent holding ``N`` runs.
         seeds: the runs' seeds (for the results); env_seeds: the copies' seeds.
         episodes: episodes per run.
+        tell_goals: tell the agent each episode's goal (``info["goal"]``) before it starts (a told goal change).
+        keep_preferences: put the agent's final ``C`` of each run in its result.
         on_run: called with each run's result as soon as the run is finished.
         on_episodes: called with the number of episodes just finished (for progress bars).
+        on_steps: called about every :data:`HEARTBEAT` seconds with the agent-steps taken since its last call.
     Returns:
         The results in the order of ``seeds``.
     """
     N = len(seeds)
     obs, info = env.reset(seed=list(env_seeds))
+    if tell_goals:
+        agent.tell_goal(np.asarray(info["goal"]))
     agent.reset(obs)
-    tally = _Tally(seeds, info, on_run)
+    tally = _Tally(seeds, info, on_run, agent if keep_preferences else None)
     active = np.arange(N)
     actions = np.zeros(N, dtype=np.int64)
+    beat, unreported = time.perf_counter() + HEARTBEAT, 0
     while active.size:
         everyone = active.size == N
+        unreported += active.size
+        if on_steps is not None and time.perf_counter() > beat:
+            on_steps(unreported)
+            beat, unreported = time.perf_counter() + HEARTBEAT, 0
         actions[active] = agent.act(active)
         obs, rewards, terminated, truncated, info = env.step(actions)
         if everyone:  # no gathers: every run stepped
@@ -83,9 +103,13 @@ def run_batch(
             mask[again] = True
             obs, info = env.reset(options={"reset_mask": mask})
             tally.started(again, info)
+            if tell_goals:
+                agent.tell_goal(np.asarray(info["goal"])[again], again)
             agent.reset(obs[again], again)
         if finished.size:
             active = np.setdiff1d(active, finished, assume_unique=True)
+    if on_steps is not None and unreported:
+        on_steps(unreported)
     return tally.results()
 
 
@@ -93,14 +117,17 @@ class _Tally:
     """The episodes of a batch of runs as they happen: steps and score of the episode under way, its goal and
     start, the episodes done; a run's result is handed to ``on_run`` as soon as it has all its episodes."""
 
-    def __init__(self, seeds: Sequence[int], info: dict, on_run: Callable[[RunResult], None] | None) -> None:
+    def __init__(
+        self, seeds: Sequence[int], info: dict, on_run: Callable[[RunResult], None] | None, keep: Agent | None
+    ) -> None:
         N = len(seeds)
-        self.seeds, self.on_run, self.begin = seeds, on_run, time.perf_counter()
+        self.seeds, self.on_run, self.keep, self.begin = seeds, on_run, keep, time.perf_counter()
         self.goal = np.array(info.get("goal", np.full(N, -1)))
         self.start = np.array(info.get("state", np.full(N, -1)))
         self.steps = np.zeros(N, dtype=np.int64)
         self.score = np.zeros(N)
         self.done = np.zeros(N, dtype=np.int64)
+        self.total = np.zeros(N, dtype=np.int64)
         self.history: list[list[EpisodeRow]] = [[] for _ in range(N)]
         self._results: dict[int, RunResult] = {}
 
@@ -117,12 +144,14 @@ class _Tally:
             )  # fmt: skip
             self.history[n].append(row)
         self.done[ended] += 1
+        self.total[ended] += self.steps[ended]
         self.steps[ended] = 0
         self.score[ended] = 0.0
         finished = ended[self.done[ended] >= episodes]
         for n in finished:
             seconds = (time.perf_counter() - self.begin) / len(self.seeds)
-            self._results[n] = RunResult(int(self.seeds[n]), self.history[n], seconds)
+            C = None if self.keep is None else np.array(self.keep.C[n])  # type: ignore[attr-defined]
+            self._results[n] = RunResult(int(self.seeds[n]), self.history[n], seconds, int(self.total[n]), C)
             if self.on_run is not None:
                 self.on_run(self._results[n])
         return finished, ended[self.done[ended] < episodes]
@@ -143,8 +172,7 @@ def run_seeds(
     *,
     episodes: int,
     batch_size: int | None = None,
-    on_run: Callable[[RunResult], None] | None = None,
-    on_episodes: Callable[[int], None] | None = None,
+    **options: object,
 ) -> list[RunResult]:
     """Run every seed, ``batch_size`` seeds at a time (default: all in one batch).
 
@@ -155,6 +183,7 @@ def run_seeds(
         seeds: run seeds.
         episodes: episodes per run.
         batch_size: runs stepped together.
+        options: passed on to :func:`run_batch` (``tell_goals``, ``on_run``, ``on_steps``, ...).
     """
     seeds = [int(s) for s in seeds]
     size = max(1, len(seeds) if batch_size is None else int(batch_size))
@@ -170,8 +199,7 @@ def run_seeds(
                 seeds=batch,
                 env_seeds=[RunSeeds(s).env_int for s in batch],
                 episodes=episodes,
-                on_run=on_run,
-                on_episodes=on_episodes,
+                **options,  # type: ignore[arg-type]
             )
         )
         close = getattr(env, "close", None)

@@ -7,9 +7,14 @@ Tables:
 - ``episodes(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, preset)``: one row per
   episode; ``agent`` is the agent's command-line name, ``score`` the episode's total reward, ``goal`` and
   ``start`` the goal's and the start's state;
-- ``runs(experiment, agent, seed, episodes, seconds, finished)``: a run (one agent, one seed) is complete once its
-  row is here. A run's episodes and its ``runs`` row are written in one transaction, so a store never holds part
-  of a run, and an interrupted experiment resumes from the runs it finished.
+- ``runs(experiment, agent, seed, status, version, config, episodes, steps, seconds, started, finished, error)``:
+  one row per run (one unit, one seed): ``status`` is ``running`` from when the run is handed to a worker,
+  ``finished`` once its episodes are in (the episodes and this change are one transaction, so a store never holds
+  part of a run), or ``failed`` (with ``error``); ``config`` is the unit's resolved configuration (JSON) and
+  ``version`` the package's. An interrupted experiment resumes from the runs it finished;
+- ``preferences(experiment, agent, seed, C)``: a run's final preference ``C`` (float64 bytes), for the
+  experiments that keep it;
+- ``timings(experiment, planner, axis, x, seconds)``: planner timings of the complexity measurement.
 """
 
 from __future__ import annotations
@@ -22,7 +27,10 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import ConfigError
+from ..version import __version__
 
 __all__ = ["ResultsStore", "EpisodeRow", "STORE_NAME"]
 
@@ -62,7 +70,32 @@ CREATE TABLE IF NOT EXISTS runs (
     finished TEXT NOT NULL,
     PRIMARY KEY (experiment, agent, seed)
 );
+CREATE TABLE IF NOT EXISTS preferences (
+    experiment TEXT NOT NULL,
+    agent TEXT NOT NULL,
+    seed INTEGER NOT NULL,
+    C BLOB NOT NULL,
+    PRIMARY KEY (experiment, agent, seed)
+);
+CREATE TABLE IF NOT EXISTS timings (
+    experiment TEXT NOT NULL,
+    planner TEXT NOT NULL,
+    axis TEXT NOT NULL,
+    x INTEGER NOT NULL,
+    seconds REAL,
+    PRIMARY KEY (experiment, planner, axis, x)
+);
 """
+
+#: Columns added to ``runs`` since its first form (old stores get them on opening, as finished runs).
+_RUN_COLUMNS = {
+    "status": "TEXT NOT NULL DEFAULT 'finished'",
+    "version": "TEXT NOT NULL DEFAULT ''",
+    "config": "TEXT NOT NULL DEFAULT '{}'",
+    "steps": "INTEGER NOT NULL DEFAULT 0",
+    "started": "TEXT NOT NULL DEFAULT ''",
+    "error": "TEXT",
+}
 
 
 @dataclass(frozen=True)
@@ -90,17 +123,30 @@ class ResultsStore:
             raise ConfigError("out", f"cannot create the results directory {path.parent}: {exc.strerror}") from None
         self.path = path
         try:
-            with self._connect() as db:
+            db = sqlite3.connect(self.path, timeout=60.0)
+            try:
                 db.executescript(_SCHEMA)
+                have = {r[1] for r in db.execute("PRAGMA table_info(runs)")}
+                for column, kind in _RUN_COLUMNS.items():
+                    if column not in have:
+                        db.execute(f"ALTER TABLE runs ADD COLUMN {column} {kind}")
+                db.commit()
+            finally:
+                db.close()
         except sqlite3.DatabaseError as exc:
             raise ConfigError("out", f"{path} is not a dpefe results database ({exc})") from None
 
     @contextmanager
     def _connect(self) -> Iterator[sqlite3.Connection]:
-        db = sqlite3.connect(self.path, timeout=60.0)
+        db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
         try:
-            with db:  # one transaction: committed on success, rolled back on error
+            db.execute("BEGIN IMMEDIATE")  # one transaction, holding the write lock from its start
+            try:
                 yield db
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+            db.execute("COMMIT")
         finally:
             db.close()
 
@@ -112,7 +158,7 @@ class ResultsStore:
             if row is None:
                 db.execute(
                     "INSERT INTO experiments (name, config, created) VALUES (?, ?, ?)",
-                    (name, text, datetime.now(timezone.utc).isoformat(timespec="seconds")),
+                    (name, text, _now()),
                 )
             elif json.loads(row[0]) != json.loads(text):
                 raise ConfigError(
@@ -148,8 +194,49 @@ class ResultsStore:
     def finished_seeds(self, experiment: str, agent: str) -> set[int]:
         """Seeds whose run of ``agent`` in ``experiment`` is complete."""
         with self._connect() as db:
-            rows = db.execute("SELECT seed FROM runs WHERE experiment = ? AND agent = ?", (experiment, agent))
+            rows = db.execute(
+                "SELECT seed FROM runs WHERE experiment = ? AND agent = ? AND status = 'finished'", (experiment, agent)
+            )
             return {r[0] for r in rows}
+
+    def mark_running(self, experiment: str, agent: str, seeds: Iterable[int], config: dict) -> None:
+        """Record that the runs ``seeds`` of ``agent`` were handed to a worker (status ``running``)."""
+        now, text = _now(), json.dumps(config, sort_keys=True)
+        rows = [(experiment, agent, int(s), __version__, text, now) for s in seeds]
+        with self._connect() as db:
+            db.executemany(
+                "INSERT INTO runs (experiment, agent, seed, status, version, config, episodes, seconds, started, "
+                "finished) VALUES (?, ?, ?, 'running', ?, ?, 0, 0, ?, '') ON CONFLICT (experiment, agent, seed) "
+                "DO UPDATE SET status = 'running', version = excluded.version, config = excluded.config, "
+                "started = excluded.started, error = NULL WHERE status != 'finished'",
+                rows,
+            )
+
+    def mark_failed(self, experiment: str, agent: str, seeds: Iterable[int], error: str) -> None:
+        """Record that the runs ``seeds`` failed with ``error`` (they are run again on resuming)."""
+        with self._connect() as db:
+            db.executemany(
+                "UPDATE runs SET status = 'failed', error = ? WHERE experiment = ? AND agent = ? AND seed = ? "
+                "AND status != 'finished'",
+                [(error, experiment, agent, int(s)) for s in seeds],
+            )
+
+    def runs(self, experiment: str | None = None) -> list[dict]:
+        """The ``runs`` rows (as dicts, ``config`` parsed), in key order."""
+        query = (
+            "SELECT experiment, agent, seed, status, version, config, episodes, steps, seconds, started, finished, "
+            "error FROM runs"
+        )
+        args: tuple = ()
+        if experiment is not None:
+            query, args = query + " WHERE experiment = ?", (experiment,)
+        with self._connect() as db:
+            cursor = db.execute(query + " ORDER BY experiment, agent, seed", args)
+            names = [d[0] for d in cursor.description]
+            rows = [dict(zip(names, r, strict=True)) for r in cursor.fetchall()]
+        for r in rows:
+            r["config"] = json.loads(r["config"] or "{}")
+        return rows
 
     def write_run(
         self,
@@ -160,8 +247,12 @@ class ResultsStore:
         *,
         seconds: float,
         preset: str = "paper",
+        config: dict | None = None,
+        steps: int | None = None,
+        preferences: np.ndarray | None = None,
     ) -> None:
-        """Write one finished run (its episodes and its ``runs`` row) in a single transaction."""
+        """Write one finished run (its episodes, its ``runs`` row and its final preference ``C`` if given) in a
+        single transaction."""
         rows = [
             (
                 experiment,
@@ -184,18 +275,65 @@ class ResultsStore:
                 "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 rows,
             )
+            started = db.execute(
+                "SELECT started FROM runs WHERE experiment = ? AND agent = ? AND seed = ?", (experiment, agent, seed)
+            ).fetchone()
             db.execute(
-                "INSERT OR REPLACE INTO runs (experiment, agent, seed, episodes, seconds, finished) "
-                "VALUES (?, ?, ?, ?, ?, ?)",
+                "INSERT OR REPLACE INTO runs (experiment, agent, seed, status, version, config, episodes, steps, "
+                "seconds, started, finished, error) VALUES (?, ?, ?, 'finished', ?, ?, ?, ?, ?, ?, ?, NULL)",
                 (
                     experiment,
                     agent,
                     int(seed),
+                    __version__,
+                    json.dumps(config or {}, sort_keys=True),
                     len(rows),
+                    int(sum(r[4] for r in rows) if steps is None else steps),
                     float(seconds),
-                    datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                    started[0] if started and started[0] else _now(),
+                    _now(),
                 ),
             )
+            if preferences is not None:
+                db.execute(
+                    "INSERT OR REPLACE INTO preferences (experiment, agent, seed, C) VALUES (?, ?, ?, ?)",
+                    (experiment, agent, int(seed), np.asarray(preferences, dtype=np.float64).tobytes()),
+                )
+
+    def preferences(self, experiment: str, agent: str) -> dict[int, np.ndarray]:
+        """The final preference ``C`` of each stored run of ``agent``, by seed."""
+        with self._connect() as db:
+            rows = db.execute(
+                "SELECT seed, C FROM preferences WHERE experiment = ? AND agent = ? ORDER BY seed", (experiment, agent)
+            ).fetchall()
+        return {seed: np.frombuffer(blob, dtype=np.float64) for seed, blob in rows}
+
+    def write_timings(self, experiment: str, rows: Iterable[tuple[str, str, int, float | None]]) -> None:
+        """Store planner timings ``(planner, axis, x, seconds)`` (``None``: not measurable, e.g. intractable)."""
+        with self._connect() as db:
+            db.executemany(
+                "INSERT OR REPLACE INTO timings (experiment, planner, axis, x, seconds) VALUES (?, ?, ?, ?, ?)",
+                [(experiment, p, a, int(x), None if s is None else float(s)) for p, a, x, s in rows],
+            )
+
+    def timings(self, experiment: str) -> list[tuple[str, str, int, float | None]]:
+        """The stored timings ``(planner, axis, x, seconds)`` of ``experiment``."""
+        with self._connect() as db:
+            return db.execute(
+                "SELECT planner, axis, x, seconds FROM timings WHERE experiment = ? ORDER BY planner, axis, x",
+                (experiment,),
+            ).fetchall()
+
+    def experiments(self) -> list[str]:
+        """The names of the stored experiments, in order of creation."""
+        with self._connect() as db:
+            return [r[0] for r in db.execute("SELECT name FROM experiments ORDER BY rowid")]
+
+    def agents(self, experiment: str) -> list[tuple[str, dict]]:
+        """The agents (labels) of ``experiment`` with their stored configurations, in order of registration."""
+        with self._connect() as db:
+            rows = db.execute("SELECT agent, config FROM agents WHERE experiment = ? ORDER BY rowid", (experiment,))
+            return [(a, json.loads(c)) for a, c in rows]
 
     def episodes(self, experiment: str | None = None, agent: str | None = None) -> list[tuple]:
         """Rows ``(experiment, agent, seed, episode, steps, score, reached_goal, goal, start)`` in key order."""
@@ -212,3 +350,7 @@ class ResultsStore:
         query += " ORDER BY experiment, agent, seed, episode"
         with self._connect() as db:
             return db.execute(query, args).fetchall()
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")

@@ -1,12 +1,12 @@
-"""Summaries of a results store: per-episode statistics of each agent over its seeds."""
+"""Summaries of a results store: per-episode statistics of each agent (unit) over its seeds."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
-from .config import RunConfig
 from .store import ResultsStore
 
 __all__ = ["AgentSummary", "summarise"]
@@ -14,41 +14,64 @@ __all__ = ["AgentSummary", "summarise"]
 
 @dataclass(frozen=True)
 class AgentSummary:
-    """Per-episode statistics of one agent over its seeds (arrays of length ``episodes``)."""
+    """Per-episode statistics of one agent over its seeds (arrays of length ``episodes``).
+
+    ``score [seeds, episodes]`` holds every run's scores (NaN where a run has no such episode).
+    """
 
     agent: str
     seeds: int
-    mean_score: np.ndarray
-    std_score: np.ndarray
-    mean_steps: np.ndarray
-    goal_rate: np.ndarray
+    score: np.ndarray
+    steps: np.ndarray
+    reached: np.ndarray
+
+    @property
+    def mean_score(self) -> np.ndarray:
+        return np.nanmean(self.score, axis=0)
+
+    @property
+    def std_score(self) -> np.ndarray:
+        return np.nanstd(self.score, axis=0)
+
+    @property
+    def se_score(self) -> np.ndarray:
+        """Standard error of the mean score per episode over seeds."""
+        n = np.sum(~np.isnan(self.score), axis=0)
+        return np.nanstd(self.score, axis=0, ddof=1) / np.sqrt(n) if self.seeds > 1 else np.zeros(n.shape)
+
+    @property
+    def mean_steps(self) -> np.ndarray:
+        return np.nanmean(self.steps, axis=0)
+
+    @property
+    def goal_rate(self) -> np.ndarray:
+        return np.nanmean(self.reached, axis=0)
+
+    def window(self, first: int, last: int) -> tuple[float, float]:
+        """Mean score over episodes ``first..last`` (1-based, inclusive) and its standard error over seeds."""
+        per_seed = np.nanmean(self.score[:, first - 1 : last], axis=1)
+        se = float(np.std(per_seed, ddof=1) / np.sqrt(per_seed.size)) if per_seed.size > 1 else 0.0
+        return float(np.mean(per_seed)), se
 
 
-def summarise(store: ResultsStore, config: RunConfig) -> list[AgentSummary]:
-    """Per-episode mean and spread of each agent of ``config`` over its seeds, read from ``store``."""
-    seeds = set(config.seed_list())
+def summarise(
+    store: ResultsStore, experiment: str, *, agents: Iterable[str] | None = None, seeds: Iterable[int] | None = None
+) -> list[AgentSummary]:
+    """Per-episode scores, steps and goal rates of each agent of ``experiment`` in ``store`` (every agent
+    registered, or ``agents``; every seed stored, or ``seeds``)."""
+    names = [a for a, _ in store.agents(experiment)] if agents is None else list(agents)
+    keep = None if seeds is None else set(seeds)
     out = []
-    for agent in config.agents:
-        rows = [r for r in store.episodes(config.experiment, agent) if r[2] in seeds and r[3] < config.episodes]
+    for agent in names:
+        rows = [r for r in store.episodes(experiment, agent) if keep is None or r[2] in keep]
         if not rows:
             continue
-        n_seeds = len({r[2] for r in rows})
-        score = np.full((n_seeds, config.episodes), np.nan)
-        steps = np.full_like(score, np.nan)
-        goal = np.full_like(score, np.nan)
         index = {s: i for i, s in enumerate(sorted({r[2] for r in rows}))}
-        for _, _, seed, episode, n_steps, sc, reached, *_ in rows:
-            score[index[seed], episode] = sc
-            steps[index[seed], episode] = n_steps
-            goal[index[seed], episode] = reached
-        out.append(
-            AgentSummary(
-                agent,
-                n_seeds,
-                np.nanmean(score, axis=0),
-                np.nanstd(score, axis=0),
-                np.nanmean(steps, axis=0),
-                np.nanmean(goal, axis=0),
-            )
-        )
+        episodes = 1 + max(r[3] for r in rows)
+        score = np.full((len(index), episodes), np.nan)
+        steps, reached = score.copy(), score.copy()
+        for _, _, seed, episode, n_steps, sc, goal, *_ in rows:
+            i = index[seed]
+            score[i, episode], steps[i, episode], reached[i, episode] = sc, n_steps, goal
+        out.append(AgentSummary(agent, len(index), score, steps, reached))
     return out

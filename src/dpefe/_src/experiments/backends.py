@@ -1,0 +1,236 @@
+"""Where batches of runs are stepped: in this process, in a local process pool, or on a Ray cluster.
+
+A :class:`Batch` is one unit (agent and settings) and some of its seeds, stepped together by
+:func:`run_batch_of`. Every backend returns each batch's :class:`RunResult` s to the caller, which alone writes
+the store: workers never touch a file. A run's rows depend only on its seed, so every backend gives the same rows.
+
+Workers are spawned (not forked: the compiled kernels' thread pool is not fork-safe) and run their kernels on one
+thread each, the pool's processes taking the cores instead. Progress (agent-steps and episodes) flows back through
+a queue while a batch runs.
+"""
+
+from __future__ import annotations
+
+import os
+import queue as queue_module
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from ..checks import Choice
+from ..errors import ConfigError
+from ..seeds import RunSeeds
+from .config import Experiment, Unit
+from .runner import RunResult
+
+__all__ = ["Backend", "Batch", "Progress", "run_batch_of", "execute", "default_workers"]
+
+
+class Backend(Choice):
+    """Where batches run (``dpefe run --backend``)."""
+
+    SERIAL = "serial"
+    PROCESS = "process"
+    RAY = "ray"
+
+
+@dataclass(frozen=True)
+class Batch:
+    """The seeds of one unit of an experiment, stepped together."""
+
+    experiment: Experiment
+    unit: Unit
+    seeds: tuple[int, ...]
+
+
+@dataclass
+class Progress:
+    """Callbacks for progress: agent-steps taken and episodes finished (each called with a count)."""
+
+    steps: Callable[[int], None] = lambda n: None
+    episodes: Callable[[int], None] = lambda n: None
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def run_batch_of(batch: Batch, progress: Progress | None = None) -> list[RunResult]:
+    """Step the runs of ``batch`` through their episodes; their results in the order of ``batch.seeds``."""
+    from ..envs.vector import GridWorldVectorEnv
+    from .agents import build_agent
+    from .runner import run_batch
+
+    exp, unit = batch.experiment, batch.unit
+    task = exp.task()
+    progress = progress or Progress()
+    env = GridWorldVectorEnv(task, len(batch.seeds))
+    agent = build_agent(unit.agent, task, list(batch.seeds), preset=exp.preset, **unit.options)
+    try:
+        return run_batch(
+            env,
+            agent,
+            seeds=batch.seeds,
+            env_seeds=[RunSeeds(s).env_int for s in batch.seeds],
+            episodes=exp.episodes,
+            tell_goals=exp.told(unit.agent),
+            keep_preferences=exp.keep_preferences,
+            on_episodes=progress.episodes,
+            on_steps=progress.steps,
+        )
+    finally:
+        env.close()
+
+
+OnResult = Callable[[Batch, list[RunResult]], None]
+OnError = Callable[[Batch, BaseException], None]
+
+
+def execute(
+    batches: Sequence[Batch],
+    backend: Backend | str,
+    *,
+    on_result: OnResult,
+    on_error: OnError,
+    progress: Progress | None = None,
+    workers: int | None = None,
+    address: str | None = None,
+) -> None:
+    """Run every batch on ``backend``, calling ``on_result`` (or ``on_error``) in this process as each ends.
+
+    Args:
+        workers: processes of the ``process`` backend, or CPUs of a local Ray instance (default: all cores).
+        address: the Ray cluster to join (``ray`` backend; default: start a local instance).
+    """
+    from .. import checks
+
+    backend = checks.choice("backend", backend, Backend)
+    if workers is not None:
+        workers = checks.whole_number("workers", workers, low=1, high=4096)
+    if address is not None and backend is not Backend.RAY:
+        raise ConfigError("address", "is an option of the ray backend (--backend ray)")
+    progress = progress or Progress()
+    if backend is Backend.SERIAL or not batches:
+        for batch in batches:
+            try:
+                results = run_batch_of(batch, progress)
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except Exception as exc:  # noqa: BLE001 - recorded in the store and reported by the caller
+                on_error(batch, exc)
+            else:
+                on_result(batch, results)
+    elif backend is Backend.PROCESS:
+        _execute_in_pool(batches, on_result, on_error, progress, workers or default_workers())
+    else:
+        _execute_on_ray(batches, on_result, on_error, progress, workers, address)
+
+
+# ---------------------------------------------------------------------------- process pool
+
+_worker_queue = None
+
+
+def _init_worker(queue) -> None:  # noqa: ANN001 - a multiprocessing queue
+    global _worker_queue
+    _worker_queue = queue
+    import numba
+
+    numba.set_num_threads(1)
+
+
+def _queue_progress(queue) -> Progress:  # noqa: ANN001
+    return Progress(steps=lambda n: queue.put(("steps", n)), episodes=lambda n: queue.put(("episodes", n)))
+
+
+def _pool_work(batch: Batch) -> list[RunResult]:
+    return run_batch_of(batch, _queue_progress(_worker_queue))
+
+
+def _drain(queue, progress: Progress, get: Callable) -> None:  # noqa: ANN001
+    while True:
+        try:
+            items = get(queue)
+        except queue_module.Empty:
+            return
+        for kind, n in items:
+            (progress.steps if kind == "steps" else progress.episodes)(n)
+
+
+def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  # noqa: ANN001
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    pool = ProcessPoolExecutor(
+        max_workers=min(workers, len(batches)), mp_context=context, initializer=_init_worker, initargs=(queue,)
+    )
+    pending = {pool.submit(_pool_work, b): b for b in batches}
+    try:
+        while pending:
+            done, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+            _drain(queue, progress, lambda q: [q.get_nowait()])
+            for future in done:
+                batch = pending.pop(future)
+                try:
+                    results = future.result()
+                except Exception as exc:  # noqa: BLE001
+                    on_error(batch, exc)
+                else:
+                    on_result(batch, results)
+        _drain(queue, progress, lambda q: [q.get_nowait()])
+    finally:
+        pool.shutdown(wait=not pending, cancel_futures=True)
+        queue.close()
+
+
+# ---------------------------------------------------------------------------- ray
+
+
+def _ray_work(batch: Batch, queue) -> list[RunResult]:  # noqa: ANN001 - a ray.util.queue.Queue
+    import numba
+
+    numba.set_num_threads(1)
+    return run_batch_of(batch, _queue_progress(queue))
+
+
+def _execute_on_ray(batches, on_result, on_error, progress, workers, address) -> None:  # noqa: ANN001
+    try:
+        import ray
+        from ray.util.queue import Queue
+    except ImportError:
+        raise ConfigError("backend", "the ray backend needs Ray: pip install 'dpefe[ray]'") from None
+    started_here = not ray.is_initialized()
+    if started_here:
+        options: dict = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+        if address is None:
+            options["num_cpus"] = workers or default_workers()
+        ray.init(address=address, **options)
+    try:
+        queue = Queue()
+        task = ray.remote(num_cpus=1)(_ray_work)
+        pending = {task.remote(b, queue): b for b in batches}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=0.25)
+            _drain(queue, progress, lambda q: q.get_nowait_batch(q.qsize()) or _empty())
+            for ref in done:
+                batch = pending.pop(ref)
+                try:
+                    results = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001
+                    on_error(batch, getattr(exc, "cause", None) or exc)
+                else:
+                    on_result(batch, results)
+        _drain(queue, progress, lambda q: q.get_nowait_batch(q.qsize()) or _empty())
+        queue.shutdown()
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _empty():
+    raise queue_module.Empty

@@ -1,0 +1,46 @@
+"""Exporting a results store for other tools: every episode, and a per-episode summary, as CSV files."""
+
+from __future__ import annotations
+
+import csv
+import os
+from pathlib import Path
+
+from .store import ResultsStore
+from .summary import summarise
+
+__all__ = ["export_csv", "EPISODE_COLUMNS", "SUMMARY_COLUMNS"]
+
+EPISODE_COLUMNS = ("experiment", "agent", "seed", "episode", "steps", "score", "reached_goal", "goal", "start")
+SUMMARY_COLUMNS = ("experiment", "agent", "episode", "seeds", "mean_score", "se_score", "mean_steps", "goal_rate")
+
+
+def _write_atomically(path: Path, header: tuple[str, ...], rows) -> None:  # noqa: ANN001 - rows: iterable of rows
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(header)
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+def export_csv(store: ResultsStore, path: str | Path, *, experiment: str | None = None) -> tuple[Path, Path]:
+    """Write the episodes of ``store`` (of one ``experiment``, or all) to ``path`` and their summary (one row per
+    experiment, agent and episode, episodes counted from 1) beside it as ``<stem>-summary.csv``.
+
+    Returns:
+        The two paths written.
+    """
+    path = Path(path)
+    summary_path = path.with_name(f"{path.stem}-summary{path.suffix or '.csv'}")
+    _write_atomically(path, EPISODE_COLUMNS, store.episodes(experiment))
+    names = [experiment] if experiment is not None else store.experiments()
+    rows = []
+    for name in names:
+        for s in summarise(store, name):
+            for e in range(s.score.shape[1]):
+                rows.append(
+                    (name, s.agent, e + 1, s.seeds, s.mean_score[e], s.se_score[e], s.mean_steps[e], s.goal_rate[e])
+                )
+    _write_atomically(summary_path, SUMMARY_COLUMNS, rows)
+    return path, summary_path

@@ -1,0 +1,115 @@
+"""The report and the CSV export, built from a small real store; the CLI commands around them."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from dpefe import Experiment
+from dpefe._src.cli import main
+from dpefe._src.experiments.export import EPISODE_COLUMNS, export_csv
+from dpefe._src.experiments.orchestration import run_experiments
+from dpefe._src.experiments.report import judge_claims, score_table, write_report
+from dpefe._src.experiments.store import ResultsStore
+from dpefe._src.experiments.summary import summarise
+
+AGENTS = ("dpefe", "dyna-q", "q-learning", "aif-t1")
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    store = ResultsStore(tmp_path_factory.mktemp("store"))
+    fixed = Experiment(name="fixed", agents=AGENTS, seeds=3, episodes=12, max_steps=300, horizon=30)
+    moving = Experiment(
+        name="moving", agents=AGENTS, seeds=3, episodes=12, max_steps=300, horizon=30, goal_change_every=10,
+        goal_change="told",
+    )  # fmt: skip
+    run_experiments([fixed, moving], store)
+    return store
+
+
+def test_the_table_gives_episodes_1_10_11_last_and_the_last_ten_with_standard_errors(store):
+    table = score_table(store).splitlines()
+    assert len(table) == 2 + 2 * len(AGENTS)
+    (s,) = [s for s in summarise(store, "fixed") if s.agent == "dyna-q"]
+    row = next(line for line in table if line.startswith("| fixed | dyna-q |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    per_seed = s.score[:, 9]
+    assert cells[4] == f"{per_seed.mean():.3f} ± {per_seed.std(ddof=1) / np.sqrt(3):.3f}"
+    last10 = s.score[:, 2:].mean(axis=1)
+    assert cells[7].startswith(f"{last10.mean():.3f} ± {last10.std(ddof=1) / np.sqrt(3):.3f}")
+
+
+def test_every_claim_is_judged_with_its_rule_and_numbers(store):
+    claims = judge_claims(store)
+    assert len(claims) == 4
+    par, ahead, aif, slowest = claims
+    fixed = {s.agent: s for s in summarise(store, "fixed")}
+    d, q = fixed["dpefe"].score[:, 2:].mean(axis=1), fixed["dyna-q"].score[:, 2:].mean(axis=1)
+    se = np.hypot(d.std(ddof=1), q.std(ddof=1)) / np.sqrt(3)
+    assert par.held == bool(d.mean() >= q.mean() - 2 * se) and "fixed:" in par.evidence
+    assert ahead.held is not None and "moving:" in ahead.evidence and "fixed" not in ahead.evidence
+    assert aif.held is not None and slowest.held is not None and "episodes 11-12" in slowest.evidence
+
+
+def test_the_report_holds_claims_table_figures_and_settings(store, tmp_path):
+    figure = tmp_path / "figures" / "fixed-performance.png"
+    figure.parent.mkdir()
+    figure.write_bytes(b"png")
+    path = write_report(store, tmp_path / "report.md", {"fixed": [figure]}, title="Small")
+    text = path.read_text()
+    assert text.startswith("# Small")
+    assert "## The paper's claims on these numbers" in text and text.count("Rule:") == 4
+    assert "![fixed-performance](figures/fixed-performance.png)" in text
+    assert "goal moves every 10 episodes (told)" in text and "dpefe: paper preset, horizon=30; moved goal told" in text
+    assert "q-learning: paper preset, preset defaults; moved goal discovered" in text
+
+
+def test_export_writes_every_episode_and_the_summary(store, tmp_path):
+    episodes, summary = export_csv(store, tmp_path / "out.csv")
+    with open(episodes) as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == EPISODE_COLUMNS and len(rows) - 1 == len(store.episodes())
+    with open(summary) as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == 2 * len(AGENTS) * 12
+    first = next(r for r in table if r["experiment"] == "moving" and r["agent"] == "dpefe" and r["episode"] == "1")
+    (s,) = [s for s in summarise(store, "moving") if s.agent == "dpefe"]
+    assert float(first["mean_score"]) == pytest.approx(s.mean_score[0]) and first["seeds"] == "3"
+
+
+def test_the_export_and_report_commands(store, tmp_path, capsys):
+    directory = str(store.path.parent)
+    assert main(["export", directory, "--csv", str(tmp_path / "e.csv")]) == 0
+    assert (tmp_path / "e-summary.csv").is_file()
+    assert main(["report", directory]) == 0
+    assert (store.path.parent / "report.md").is_file()
+    assert (store.path.parent / "figures" / "fixed-performance.png").is_file()
+    assert main(["export", str(tmp_path / "none"), "--csv", str(tmp_path / "x.csv")]) == 2
+    assert "store: " in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv, field",
+    [
+        (["run", "paper/det-11x11", "--env", "maze-21x21"], "env"),
+        (["run", "paper/det-12x12"], "experiment"),
+        (["run", "paper/det-11x11", "--set", "dpefe.alpah=3"], "dpefe.alpah"),
+        (["run", "paper/e-sweep", "--name", "x"], "name"),
+        (["run", "--agent", "random", "--backend", "process", "--address", "auto"], "address"),
+        (["run", "--agent", "random", "--noise", "reference"], "noise"),
+    ],
+)
+def test_bad_run_commands_exit_2_naming_the_field(tmp_path, capsys, argv, field):
+    assert main([*argv, "--out", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"dpefe: error: {field}")
+
+
+def test_a_named_experiment_runs_shrunk_from_the_command_line(tmp_path, capsys):
+    argv = ["run", "paper/stoch-21x21-goal-change", "--seeds", "2", "--episodes", "2", "--set", "max_steps=100"]
+    assert main([*argv, "--out", str(tmp_path), "--quiet", "--backend", "serial"]) == 0
+    out = capsys.readouterr().out
+    assert "experiment paper/stoch-21x21-goal-change" in out and "2 seeds x 2 episodes" in out
+    rows = ResultsStore(tmp_path).episodes("paper/stoch-21x21-goal-change")
+    assert len(rows) == 5 * 2 * 2 and max(r[4] for r in rows) <= 100
