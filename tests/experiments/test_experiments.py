@@ -46,8 +46,8 @@ def test_a_toml_file_gives_every_field(tmp_path):
     path = tmp_path / "mine.toml"
     path.write_text(
         'env = "maze-21x21"\nstochastic = true\nagents = ["dpefe", "aif-t1"]\nseeds = 7\nepisodes = 9\n'
-        "goal_change_every = 3\ngoal_change = \"told\"\nstep_penalty = -0.002\nmax_steps = 500\n"
-        "[options.dpefe]\nalpha = 16\nreplan = \"receding\"\n[sweep]\n\"aif-t1.e\" = [10.0, 20.0]\n"
+        'goal_change_every = 3\ngoal_change = "told"\nstep_penalty = -0.002\nmax_steps = 500\n'
+        '[options.dpefe]\nalpha = 16\nreplan = "receding"\n[sweep]\n"aif-t1.e" = [10.0, 20.0]\n'
     )
     (exp,) = load_toml(path)
     assert exp.label == "mine" and exp.seeds == 7 and exp.episodes == 9 and exp.env == "maze-21x21"
@@ -176,7 +176,7 @@ def test_a_discovering_agent_forgets_a_goal_that_is_not_there_any_more():
     agent.observe([0], [task.goal], [10.0], [True], [False])  # reached the goal: C learned one-hot
     assert np.argmax(agent.log_C[0]) == task.goal
     agent.reset(np.array([5]))
-    for visit in range(3):  # the goal moved: its cell is seen, the episode goes on
+    for _ in range(3):  # the goal moved: its cell is seen, the episode goes on
         assert np.argmax(agent.log_C[0]) == task.goal and np.ptp(agent.log_C[0]) > 0
         agent.observe([0], [task.goal], [-1e-3], [False], [False])
     assert np.ptp(agent.log_C[0]) == 0.0  # uniform: no preference left

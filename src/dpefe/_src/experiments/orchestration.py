@@ -114,31 +114,42 @@ def run_experiments(
             on_plan(experiment, outcome, sum(len(s) for _, s in todo))
         batches += plan_batches(experiment, todo, backend, workers or default_workers())
     batches.sort(key=_cost, reverse=True)
-    by_experiment = {id(e): o for e, o in zip(experiments, outcomes, strict=True)}
     for b in batches:
         store.mark_running(b.experiment.label, b.unit.label, b.seeds, b.experiment.unit_config(b.unit))
-    failures: list[str] = []
+    writer = _Writer(store, {id(e): o for e, o in zip(experiments, outcomes, strict=True)})
+    execute(
+        batches,
+        backend,
+        on_result=writer.result,
+        on_error=writer.error,
+        progress=progress,
+        workers=workers,
+        address=address,
+    )
+    if writer.failures:
+        raise ExperimentFailed(f"{len(writer.failures)} batch(es) failed, first: {writer.failures[0]}")
+    return outcomes
 
-    def on_result(batch: Batch, results: list[RunResult]) -> None:
+
+class _Writer:
+    """Writes each batch's runs to the store as the backend returns them (and marks failed batches)."""
+
+    def __init__(self, store: ResultsStore, outcomes: dict[int, Outcome]) -> None:
+        self.store, self.outcomes, self.failures = store, outcomes, []
+
+    def result(self, batch: Batch, results: list[RunResult]) -> None:
         exp = batch.experiment
         for r in results:
-            store.write_run(
+            self.store.write_run(
                 exp.label, batch.unit.label, r.seed, r.episodes, seconds=r.seconds, preset=exp.preset.value,
                 config=exp.unit_config(batch.unit), steps=r.steps, preferences=r.preferences,
             )  # fmt: skip
-        by_experiment[id(exp)].made.setdefault(batch.unit.label, []).extend(results)
+        self.outcomes[id(exp)].made.setdefault(batch.unit.label, []).extend(results)
 
-    def on_error(batch: Batch, exc: BaseException) -> None:
+    def error(self, batch: Batch, exc: BaseException) -> None:
         message = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        store.mark_failed(batch.experiment.label, batch.unit.label, batch.seeds, message)
-        failures.append(f"{batch.experiment.label} {batch.unit.label} seeds {batch.seeds[0]}..: {message}")
-
-    execute(
-        batches, backend, on_result=on_result, on_error=on_error, progress=progress, workers=workers, address=address
-    )
-    if failures:
-        raise ExperimentFailed(f"{len(failures)} batch(es) failed, first: {failures[0]}")
-    return outcomes
+        self.store.mark_failed(batch.experiment.label, batch.unit.label, batch.seeds, message)
+        self.failures.append(f"{batch.experiment.label} {batch.unit.label} seeds {batch.seeds[0]}..: {message}")
 
 
 def _register(experiment: Experiment, store: ResultsStore) -> tuple[Outcome, list[tuple[Unit, list[int]]]]:

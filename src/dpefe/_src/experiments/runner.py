@@ -61,11 +61,9 @@ def run_batch(
         episodes: episodes per run.
         tell_goals: tell the agent each episode's goal (``info["goal"]``) before it starts (a told goal change).
         keep_preferences: put the agent's final ``C`` of each run in its result.
-        on_run: called with each run's result as soon as the run is finished.
-        on_episodes: called with the number of episodes just finished (for progress bars).
-        on_steps: called about every :data:`HEARTBEAT` seconds with the agent-steps taken since its last call.
-    Returns:
-        The results in the order of ``seeds``.
+        on_run, on_episodes, on_steps: called with each run's result as soon as it is finished, with the number
+            of episodes just finished, and about every :data:`HEARTBEAT` s with the agent-steps taken since.
+    Returns the results in the order of ``seeds``.
     """
     N = len(seeds)
     obs, info = env.reset(seed=list(env_seeds))
@@ -75,13 +73,10 @@ def run_batch(
     tally = _Tally(seeds, info, on_run, agent if keep_preferences else None)
     active = np.arange(N)
     actions = np.zeros(N, dtype=np.int64)
-    beat, unreported = time.perf_counter() + HEARTBEAT, 0
+    heartbeat = _Heartbeat(on_steps)
     while active.size:
         everyone = active.size == N
-        unreported += active.size
-        if on_steps is not None and time.perf_counter() > beat:
-            on_steps(unreported)
-            beat, unreported = time.perf_counter() + HEARTBEAT, 0
+        heartbeat.add(active.size)
         actions[active] = agent.act(active)
         obs, rewards, terminated, truncated, info = env.step(actions)
         if everyone:  # no gathers: every run stepped
@@ -96,21 +91,42 @@ def run_batch(
             continue
         agent.end_episode(ended)
         finished, again = tally.end(ended, terminated, episodes)
-        if on_episodes is not None:
-            on_episodes(int(ended.size))
+        (on_episodes or int)(int(ended.size))
         if again.size:
-            mask = np.zeros(N, dtype=bool)
-            mask[again] = True
-            obs, info = env.reset(options={"reset_mask": mask})
-            tally.started(again, info)
-            if tell_goals:
-                agent.tell_goal(np.asarray(info["goal"])[again], again)
-            agent.reset(obs[again], again)
+            _restart(env, agent, tally, again, tell_goals)
         if finished.size:
             active = np.setdiff1d(active, finished, assume_unique=True)
-    if on_steps is not None and unreported:
-        on_steps(unreported)
+    heartbeat.flush()
     return tally.results()
+
+
+def _restart(env, agent: Agent, tally: _Tally, rows: np.ndarray, tell_goals: bool) -> None:  # noqa: ANN001
+    """New episodes in the copies and runs ``rows`` (the goal told first, if goals are told)."""
+    mask = np.zeros(agent.num_runs, dtype=bool)
+    mask[rows] = True
+    obs, info = env.reset(options={"reset_mask": mask})
+    tally.started(rows, info)
+    if tell_goals:
+        agent.tell_goal(np.asarray(info["goal"])[rows], rows)
+    agent.reset(obs[rows], rows)
+
+
+class _Heartbeat:
+    """Counts agent-steps and hands them to ``report`` about every :data:`HEARTBEAT` seconds."""
+
+    def __init__(self, report: Callable[[int], None] | None) -> None:
+        self.report, self.unreported, self.next = report, 0, time.perf_counter() + HEARTBEAT
+
+    def add(self, steps: int) -> None:
+        self.unreported += steps
+        if self.report is not None and time.perf_counter() > self.next:
+            self.flush()
+            self.next = time.perf_counter() + HEARTBEAT
+
+    def flush(self) -> None:
+        if self.report is not None and self.unreported:
+            self.report(self.unreported)
+        self.unreported = 0
 
 
 class _Tally:

@@ -295,10 +295,7 @@ class ResultsStore:
                 ),
             )
             if preferences is not None:
-                db.execute(
-                    "INSERT OR REPLACE INTO preferences (experiment, agent, seed, C) VALUES (?, ?, ?, ?)",
-                    (experiment, agent, int(seed), np.asarray(preferences, dtype=np.float64).tobytes()),
-                )
+                _write_preferences(db, experiment, agent, seed, preferences)
 
     def preferences(self, experiment: str, agent: str) -> dict[int, np.ndarray]:
         """The final preference ``C`` of each stored run of ``agent``, by seed."""
@@ -350,6 +347,13 @@ class ResultsStore:
         query += " ORDER BY experiment, agent, seed, episode"
         with self._connect() as db:
             return db.execute(query, args).fetchall()
+
+
+def _write_preferences(db: sqlite3.Connection, experiment: str, agent: str, seed: int, C: np.ndarray) -> None:
+    db.execute(
+        "INSERT OR REPLACE INTO preferences (experiment, agent, seed, C) VALUES (?, ?, ?, ?)",
+        (experiment, agent, int(seed), np.asarray(C, dtype=np.float64).tobytes()),
+    )
 
 
 def _now() -> str:

@@ -1,0 +1,545 @@
+"""The paper's figures, drawn from a results store with matplotlib.
+
+Each ``*_figure`` function reads only the store (:class:`~dpefe._src.experiments.store.ResultsStore`), draws one
+figure and writes it into ``out_dir`` as PNG (150 dpi) and SVG, each file written under a temporary name and moved
+into place, so a reader never sees half a figure; it returns the paths written. :func:`draw_all` draws every
+figure a store can support.
+
+Figures are drawn on :class:`matplotlib.figure.Figure` objects, which render with the Agg canvas without pyplot:
+nothing changes the process's matplotlib backend and no figure stays open after saving. matplotlib is imported
+by the functions only, so that ``import dpefe`` does not load it.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import secrets
+from collections.abc import Iterable, Mapping
+from contextlib import AbstractContextManager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .catalogue import COMPLEXITY
+from .store import ResultsStore
+from .summary import AgentSummary, summarise
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ..envs.maze import Maze
+
+__all__ = [
+    "performance_data",
+    "performance_figure",
+    "e_sweep_data",
+    "e_sweep_figure",
+    "learned_c_figure",
+    "complexity_figure",
+    "maze_figure",
+    "draw_all",
+    "COLOURS",
+    "colours",
+    "display_name",
+]
+
+#: One fixed colour per agent (and planner, by its lower-case name).
+COLOURS: dict[str, str] = {
+    "dpefe": "#1f77b4",
+    "dyna-q": "#ff7f0e",
+    "q-learning": "#2ca02c",
+    "aif-t1": "#d62728",
+    "random": "#7f7f7f",
+    "caif": "#9467bd",
+    "si": "#8c564b",
+}
+#: Colours of the labels not in :data:`COLOURS` (points of a sweep, mazes), in order of appearance.
+FALLBACK_COLOURS = ("#17becf", "#e377c2", "#bcbd22", "#393b79", "#637939", "#843c39", "#7b4173", "#3182bd")
+_NAMES = {"dpefe": "DPEFE", "dyna-q": "Dyna-Q", "q-learning": "Q-learning", "aif-t1": "AIF (T = 1)", "random": "random"}
+#: The paper's sizes for the analytic orders of the complexity figure.
+PAPER_S, PAPER_U, PAPER_T = 100, 4, 80
+_E_SWEEP = "paper/e-sweep"
+_WALL, _FREE, _BORDER = "#5a5a5a", "#f7f7f7", "#c8c8c8"
+_STYLE = {
+    "font.size": 10,
+    "axes.titlesize": 11,
+    "axes.labelsize": 10,
+    "legend.fontsize": 9,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "grid.linewidth": 0.6,
+    "legend.frameon": False,
+    "svg.hashsalt": "dpefe",
+}
+
+
+def display_name(label: str) -> str:
+    """A unit label as the figures print it: ``"aif-t1 e=1000"`` becomes ``"AIF (T = 1) e=1000"``."""
+    head, _, rest = label.partition(" ")
+    return (_NAMES.get(head, head) + " " + rest).strip()
+
+
+def colours(labels: Iterable[str]) -> dict[str, str]:
+    """A colour for each label: an agent's (or planner's) own, else the next free fallback colour."""
+    labels = list(labels)
+    taken = {COLOURS[x.lower()] for x in labels if x.lower() in COLOURS}
+    spare = iter([c for c in FALLBACK_COLOURS if c not in taken] * (1 + len(labels) // len(FALLBACK_COLOURS)))
+    return {x: COLOURS.get(x.lower()) or next(spare) for x in labels}
+
+
+def _stem(experiment: str) -> str:
+    return experiment.replace("/", "_")
+
+
+def _style() -> AbstractContextManager:
+    import matplotlib
+
+    return matplotlib.rc_context(_STYLE)
+
+
+def _new_figure(width: float, height: float, **kwargs: Any) -> Figure:
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width, height), layout="constrained", **kwargs)
+
+
+def _save(fig: Figure, out_dir: str | Path, stem: str) -> list[Path]:
+    """Write ``fig`` as ``stem.png`` (150 dpi) and ``stem.svg`` into ``out_dir``, each atomically (a temporary
+    name of its own in the same directory, then renamed), with the permissions of a file made there (umask)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fmt in ("png", "svg"):
+        tmp = out / f".{stem}.{fmt}.{os.getpid()}-{secrets.token_hex(4)}.part"
+        try:
+            fig.savefig(tmp, format=fmt, dpi=150, metadata={"Date": None} if fmt == "svg" else None)
+            os.replace(tmp, out / f"{stem}.{fmt}")
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        paths.append(out / f"{stem}.{fmt}")
+    return paths
+
+
+def _seeds_text(summaries: Iterable[AgentSummary]) -> str:
+    return _count_text(sorted({s.seeds for s in summaries}))
+
+
+def _count_text(counts: list[int]) -> str:
+    if not counts:
+        return "no runs"
+    n = str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+    return f"{n} seed{'s' if counts[-1] != 1 else ''}"
+
+
+# ---------------------------------------------------------------------------------------------- performance
+
+
+def performance_data(store: ResultsStore, experiment: str) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per agent label of ``experiment``: ``(episode, mean, se)``, the episodes numbered from 1, the mean total
+    score per episode over seeds and its standard error (tables ``agents`` and ``episodes``, via
+    :func:`~dpefe._src.experiments.summary.summarise`)."""
+    return _performance_data(summarise(store, experiment))
+
+
+def _performance_data(summaries: Iterable[AgentSummary]) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    return {s.agent: (np.arange(1, s.score.shape[1] + 1), s.mean_score, s.se_score) for s in summaries}
+
+
+def _draw_performance(store: ResultsStore, experiment: str) -> Figure:
+    summaries = summarise(store, experiment)
+    data = _performance_data(summaries)
+    fig = _new_figure(7.5, 4.2)
+    ax = fig.add_subplot()
+    for label, colour in colours(data).items():
+        x, mean, se = data[label]
+        ax.fill_between(x, mean - se, mean + se, color=colour, alpha=0.2, linewidth=0)
+        ax.plot(x, mean, color=colour, linewidth=1.6, label=display_name(label), gid=label)
+    n = max((len(x) for x, _, _ in data.values()), default=0)
+    every = (store.experiment_config(experiment) or {}).get("goal_change_every")
+    if every:
+        for k, episode in enumerate(range(every + 1, n + 1, every)):
+            ax.axvline(
+                episode, color="0.45", linestyle=":", linewidth=1, zorder=0, label="goal moves" if k == 0 else None
+            )
+    _integer_episodes(ax, n)
+    ax.set_xlabel("episode")
+    ax.set_ylabel("total score per episode\n(mean over seeds, band: ± 1 s.e.)")
+    ax.set_title(f"{experiment} ({_seeds_text(summaries)})")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+    return fig
+
+
+def _integer_episodes(ax: Axes, n: int) -> None:
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    if n:
+        ax.set_xlim(1, max(n, 2))
+
+
+def performance_figure(store: ResultsStore, experiment: str, out_dir: str | Path) -> list[Path]:
+    """The performance curves of ``experiment``: for each agent label, the mean total score per episode over
+    seeds against the episode (from 1), with a band of ± one standard error; faint dotted lines where the goal
+    moves (every ``goal_change_every`` episodes of the experiment's config). From the tables ``experiments``,
+    ``agents`` and ``episodes``; written as ``<experiment>-performance`` ("/" as "_")."""
+    with _style():
+        return _save(_draw_performance(store, experiment), out_dir, _stem(experiment) + "-performance")
+
+
+# ---------------------------------------------------------------------------------------------- e sweep
+
+
+def _e_value(label: str) -> float | None:
+    match = re.search(r"\be=([-+0-9.eE]+)", label)
+    try:
+        return float(match.group(1)) if match else None
+    except ValueError:
+        return None
+
+
+def e_sweep_data(store: ResultsStore, experiment: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, int]]:
+    """``(e, mean, se, (first, last))`` of ``experiment``: for each unit labelled ``... e=<value>``, sorted by
+    ``e``, the mean score of episodes 41-50 (of the last 10 when there are fewer than 50) and its standard error
+    over seeds (tables ``agents`` and ``episodes``)."""
+    points = []
+    window = (1, 1)
+    for s in summarise(store, experiment):
+        e = _e_value(s.agent)
+        if e is None:
+            continue
+        n = s.score.shape[1]
+        window = (41, 50) if n >= 50 else (max(1, n - 9), n)
+        points.append((e, *s.window(*window)))
+    points.sort()
+    e, mean, se = (np.array([p[i] for p in points], dtype=float) for i in range(3))
+    return e, mean, se, window
+
+
+def e_sweep_figure(store: ResultsStore, experiments: Iterable[str], out_dir: str | Path) -> list[Path]:
+    """AIF (T = 1) against its parameter ``e``: for each experiment (a line labelled by its maze), the mean
+    score of episodes 41-50 (the last 10 if fewer) with standard-error bars over seeds against ``e`` on a log
+    axis, one point per unit labelled ``... e=<value>``. From the tables ``experiments``, ``agents`` and
+    ``episodes``; written as ``e-sweep``."""
+    experiments = list(experiments)
+    with _style():
+        fig = _new_figure(6.4, 4.8)
+        ax = fig.add_subplot()
+        windows, seeds = set(), []
+        for experiment, colour in colours(experiments).items():
+            e, mean, se, window = e_sweep_data(store, experiment)
+            if not e.size:
+                continue
+            windows.add(window)
+            seeds += summarise(store, experiment)
+            config = store.experiment_config(experiment) or {}
+            variant = {"paper": "stochastic", "reference": "stochastic, reference noise"}.get(config.get("variant"))
+            label = f"{config.get('env', experiment)}" + (f" ({variant})" if variant else "")
+            ax.errorbar(
+                e,
+                mean,
+                yerr=se,
+                color=colour,
+                marker="o",
+                markersize=5,
+                capsize=3,
+                linewidth=1.6,
+                label=label,
+                gid=experiment,
+            )
+        ax.set_xscale("log")
+        span = " / ".join(f"{a}-{b}" for a, b in sorted(windows)) or "41-50"
+        ax.set_xlabel(r"$e$, the learning-rate parameter of AIF (T = 1) in $\eta_t = e\,/\,(e + t)$ (log scale)")
+        ax.set_ylabel(f"mean total score of episodes {span}\n(error bars: ± 1 s.e. over seeds)")
+        ax.set_title(f"AIF (T = 1) against e ({_seeds_text(seeds)})")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.13), ncols=min(len(experiments), 3))
+        return _save(fig, out_dir, "e-sweep")
+
+
+# ---------------------------------------------------------------------------------------------- mazes
+
+
+def _draw_maze(ax: Axes, maze: Maze, *, values: np.ndarray | None = None, goal: int | None = None, **image: Any):
+    """Draw ``maze`` on ``ax``, row 0 at the top: walls dark grey, free cells light or coloured by ``values [S]``
+    (keywords ``cmap``, ``norm`` for ``imshow``); the goal state marked. Returns the free cells' image."""
+    from matplotlib.colors import ListedColormap
+
+    rows, cols = maze.shape
+    grid = np.full(maze.shape, np.nan)
+    grid[~maze.walls] = 0.0 if values is None else values
+    ax.imshow(np.where(maze.walls, 1.0, np.nan), cmap=ListedColormap([_WALL]), vmin=0, vmax=1, interpolation="nearest")
+    if values is None:
+        image = {"cmap": ListedColormap([_FREE]), "vmin": 0, "vmax": 1}
+    shown = ax.imshow(grid, interpolation="nearest", **image)
+    width = 0.4 if max(rows, cols) <= 21 else 0.25
+    ax.hlines(np.arange(0.5, rows - 1), -0.5, cols - 0.5, colors=_BORDER, linewidth=width)
+    ax.vlines(np.arange(0.5, cols - 1), -0.5, rows - 0.5, colors=_BORDER, linewidth=width)
+    ax.grid(False)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    for side in ax.spines.values():
+        side.set_visible(False)
+    if goal is not None:
+        r, c = maze.cell_of(int(goal))
+        size = max(6.0, 160.0 / max(rows, cols))
+        ax.plot(
+            c,
+            r,
+            marker="*",
+            markersize=size,
+            color="#e41a1c",
+            markeredgecolor="black",
+            markeredgewidth=0.6,
+            linestyle="none",
+            label="goal",
+        )
+    return shown
+
+
+def maze_figure(maze: Maze, out_dir: str | Path, *, goal: int | None = None) -> list[Path]:
+    """A picture of ``maze``: walls dark grey, free cells light, row 0 at the top, and the ``goal`` state (a free
+    cell's index in row-major order) marked with a star. Needs no store; written as ``<maze.name>``."""
+    with _style():
+        rows, cols = maze.shape
+        fig = _new_figure(5.0, 5.0 * rows / cols + 0.6)
+        ax = fig.add_subplot()
+        _draw_maze(ax, maze, goal=goal)
+        where = "" if goal is None else f"\ngoal (star): state {goal}, cell (row, col) = {maze.cell_of(int(goal))}"
+        ax.set_title(f"{maze.name}: {rows} x {cols} cells, {maze.num_states} free{where}")
+        return _save(fig, out_dir, maze.name)
+
+
+# ---------------------------------------------------------------------------------------------- learned C
+
+
+def _preference_panel(fig: Figure, ax: Axes, maze: Maze, C: np.ndarray | None, goal: int | None, title: str) -> None:
+    from matplotlib.colors import LogNorm
+
+    ax.set_title(title, loc="left")
+    if C is None:
+        _draw_maze(ax, maze, goal=goal)
+        ax.text(
+            0.5,
+            0.5,
+            "no stored preferences",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            fontsize=11,
+            bbox={"facecolor": "white", "edgecolor": "0.5", "boxstyle": "round"},
+        )
+        return
+    if C.size != maze.num_states:
+        raise ValueError(f"a preference over {C.size} states does not fit {maze.name} ({maze.num_states} free cells)")
+    positive, top = C[C > 0], float(C.max())
+    floor = max(min(float(positive.min()) if positive.size else 1.0, top * 1e-3), 1e-300)
+    shown = _draw_maze(
+        ax,
+        maze,
+        values=np.maximum(C, floor),
+        goal=goal,
+        cmap="viridis",
+        norm=LogNorm(vmin=floor, vmax=max(top, floor * 10)),
+    )
+    bar = fig.colorbar(shown, ax=ax, shrink=0.85, pad=0.02)
+    _decade_ticks(bar, floor, max(top, floor * 10))
+    zeros = f"; C = 0 drawn as {floor:.0e}" if np.any(C < floor) else ""
+    bar.set_label(f"mean C over seeds, log scale\n(lighter = more preferred{zeros})")
+
+
+def _decade_ticks(bar: Any, low: float, high: float) -> None:
+    """Colourbar ticks at every 1, 2, 5, 10, 20, ... decades between ``low`` and ``high`` (at most 7)."""
+    first, last = int(np.ceil(np.log10(low) - 1e-9)), int(np.floor(np.log10(high) + 1e-9))
+    step = next(s for s in (1, 2, 5, 10, 20, 25, 50, 100) if (last - first) / s <= 6)
+    bar.set_ticks([10.0**k for k in range(last, first - 1, -1) if k % step == 0])
+    bar.ax.minorticks_off()
+
+
+def learned_c_figure(store: ResultsStore, experiment: str, out_dir: str | Path, *, maze: Maze) -> list[Path]:
+    """The learned-C figure: A, DPEFE's sparse preference ``C`` and B, AIF (T = 1)'s learned ``C``, each the
+    mean over seeds of the stored final ``C`` (table ``preferences``, agents ``dpefe`` and ``aif-t1``), drawn on
+    ``maze`` (free cells coloured on a log scale, walls dark grey, the goal of the experiment's config starred).
+    An agent without stored preferences gets a note instead. Written as ``<experiment>-learned-c``."""
+    goal = (store.experiment_config(experiment) or {}).get("goal")
+    panels = (("dpefe", "A   DPEFE: sparse C"), ("aif-t1", "B   AIF (T = 1): learned C"))
+    with _style():
+        rows, cols = maze.shape
+        fig = _new_figure(11.0, 4.6 * rows / cols + 0.8)
+        seeds = []
+        for i, (agent, title) in enumerate(panels):
+            stored = store.preferences(experiment, agent)
+            seeds.append(len(stored))
+            C = np.mean(list(stored.values()), axis=0) if stored else None
+            _preference_panel(fig, fig.add_subplot(1, 2, i + 1), maze, C, goal, title)
+        counts = " / ".join(f"{display_name(a)}: {_count_text([n])}" for (a, _), n in zip(panels, seeds, strict=True))
+        fig.suptitle(f"{experiment}: final preference C on {maze.name} ({counts}; star: goal)")
+        return _save(fig, out_dir, _stem(experiment) + "-learned-c")
+
+
+# ---------------------------------------------------------------------------------------------- complexity
+
+
+def _measured(rows: Iterable[tuple], axis: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    out: dict[str, list[tuple[int, float]]] = {}
+    for planner, row_axis, x, seconds in rows:
+        if row_axis == axis and seconds is not None and seconds > 0:
+            out.setdefault(planner, []).append((x, seconds))
+    return {p: (np.array([x for x, _ in v]), np.array([s for _, s in v])) for p, v in out.items()}
+
+
+def _sparse_ticks(ax: Axes, x: np.ndarray) -> None:
+    """Log x axis with plain-number ticks at the measured values, at least a factor 1.25 apart."""
+    from matplotlib.ticker import FixedLocator, NullLocator, ScalarFormatter
+
+    ticks: list[float] = []
+    for value in np.unique(x):
+        if not ticks or value >= 1.25 * ticks[-1]:
+            ticks.append(float(value))
+    ax.set_xscale("log")
+    ax.xaxis.set_major_locator(FixedLocator(ticks))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_locator(NullLocator())
+
+
+def _horizon_panel(ax: Axes, measured: dict[str, tuple[np.ndarray, np.ndarray]]) -> str:
+    colour = colours([*measured, "aif-t1"])
+    for planner, (x, seconds) in measured.items():
+        ax.plot(x, seconds, marker="o", markersize=4, linewidth=1.6, color=colour[planner], label=f"{planner} measured")
+    ax.set_yscale("log")
+    _sparse_ticks(ax, np.concatenate([x for x, _ in measured.values()]))
+    title = ""
+    if "DPEFE" in measured:
+        x0, y0 = measured["DPEFE"][0][0], measured["DPEFE"][1][0]
+        T = np.arange(x0, max(x.max() for x, _ in measured.values()) + 1, dtype=float)
+        S, U, k = PAPER_S, PAPER_U, y0 / (PAPER_S * PAPER_U * x0)
+        orders = (
+            ("CAIF", r"CAIF $O(S\,U^T)$", S * U**T),
+            ("SI", r"SI $O((S\,U)^T)$", (S * U) ** T),
+            ("DPEFE", r"DPEFE $O(S\,U\,T)$", S * U * T),
+            ("aif-t1", r"AIF (T = 1) $O(S\,U)$", np.full(T.shape, float(S * U))),
+        )
+        for key, label, ops in orders:
+            ax.plot(T, k * ops, linestyle="--", linewidth=1.2, color=colour.get(key, COLOURS["aif-t1"]), label=label)
+        low = min(min(s.min() for _, s in measured.values()), k * S * U)
+        ax.set_ylim(low / 5, max(s.max() for _, s in measured.values()) * 50)
+        title = f"dashed: analytic order for S = {S}, U = {U},\nscaled to DPEFE measured at T = {x0}"
+    ax.set_xlabel("horizon T (time steps, log scale)")
+    ax.set_ylabel("seconds per planning decision (log scale)")
+    ax.set_title("A   against the horizon T", loc="left")
+    return title
+
+
+def _states_panel(ax: Axes, measured: dict[str, tuple[np.ndarray, np.ndarray]]) -> str:
+    colour = colours(measured)
+    for planner, (x, seconds) in measured.items():
+        ax.plot(x, seconds, marker="o", markersize=4, linewidth=1.6, color=colour[planner], label=f"{planner} measured")
+    title = ""
+    if "DPEFE" in measured:
+        x, seconds = measured["DPEFE"]
+        S = np.geomspace(x.min(), x.max(), 50)
+        k = float(np.exp(np.median(np.log(seconds / (x * PAPER_U * PAPER_T)))))
+        ax.plot(
+            S,
+            k * S * PAPER_U * PAPER_T,
+            linestyle="--",
+            linewidth=1.2,
+            color=COLOURS["dpefe"],
+            label=r"DPEFE $O(S\,U\,T)$",
+        )
+        title = f"dashed: analytic order for U = {PAPER_U}, T = {PAPER_T},\nscaled to the median measured ratio"
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("card(S), number of states (log scale)")
+    ax.set_ylabel("seconds per planning decision (log scale)")
+    ax.set_title(f"B   against card(S), T = {PAPER_T}", loc="left")
+    return title
+
+
+def _two_column_legend(ax: Axes, title: str) -> None:
+    """A legend below ``ax``: the measured lines in the first column, the analytic (dashed) ones in the second."""
+    from matplotlib.lines import Line2D
+
+    handles, labels = ax.get_legend_handles_labels()
+    columns = [
+        [(h, t) for h, t in zip(handles, labels, strict=True) if (h.get_linestyle() == "--") == dashed]
+        for dashed in (False, True)
+    ]
+    rows = max(len(c) for c in columns)
+    blank = (Line2D([], [], linestyle="none"), " ")
+    entries = [e for c in columns if c for e in c + [blank] * (rows - len(c))]
+    ax.legend(
+        *zip(*entries, strict=True),
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.16),
+        ncols=2,
+        fontsize=8,
+        title=title or None,
+        title_fontsize=8,
+    )
+
+
+def complexity_figure(store: ResultsStore, experiment: str, out_dir: str | Path) -> list[Path]:
+    """The complexity figure (fig. c_complexity), from the table ``timings`` of ``experiment``: A, the measured
+    seconds per planning decision of each planner against the horizon T (rows of axis ``horizon``; a row
+    without seconds, not measurable, is left out) on a log axis, with the analytic orders of CAIF, SI, DPEFE and
+    AIF (T = 1) for S = 100, U = 4 as dashed lines, scaled by one constant to meet the measured DPEFE point at
+    the smallest T; B, the measured seconds against card(S) (axis ``states``) on log-log axes with DPEFE's
+    O(S U T) for U = 4, T = 80, scaled by the median ratio of the measured seconds to it. Written as
+    ``complexity`` (``<experiment>-complexity`` for an experiment other than ``paper/complexity``)."""
+    rows = store.timings(experiment)
+    with _style():
+        fig = _new_figure(12.0, 5.6)
+        axes = fig.subplots(1, 2)
+        for ax, axis, draw in ((axes[0], "horizon", _horizon_panel), (axes[1], "states", _states_panel)):
+            measured = _measured(rows, axis)
+            if measured:
+                _two_column_legend(ax, draw(ax, measured))
+            else:
+                ax.text(0.5, 0.5, f"no timings along {axis}", transform=ax.transAxes, ha="center", va="center")
+                ax.set_axis_off()
+        fig.suptitle(f"{experiment}: planning time")
+        return _save(fig, out_dir, "complexity" if experiment == COMPLEXITY else _stem(experiment) + "-complexity")
+
+
+# ---------------------------------------------------------------------------------------------- all
+
+
+def draw_all(
+    store: ResultsStore, out_dir: str | Path, *, mazes: Mapping[str, tuple[Maze, int | None]]
+) -> dict[str, list[Path]]:
+    """Every figure ``store`` supports, into ``out_dir``: ``performance:<experiment>`` for each experiment with
+    episodes (not the e sweeps, ``paper/e-sweep...``), ``e-sweep`` if there are e sweeps, ``learned-c:<experiment>``
+    for each experiment named ``...learned-c`` with stored preferences (on ``mazes[env]``, else the packaged
+    maze), ``complexity:<experiment>`` for each experiment with timings, and ``maze:<name>`` for each entry
+    ``name -> (maze, goal)`` of ``mazes``. Returns ``{figure key: paths written}``."""
+    from ..envs.maze import MAZE_NAMES, load_maze
+
+    out: dict[str, list[Path]] = {}
+    names = store.experiments()
+    run = [n for n in names if store.episodes(n)]
+    sweeps = [n for n in run if n.startswith(_E_SWEEP)]
+    for name in run:
+        if not name.startswith(_E_SWEEP):
+            out[f"performance:{name}"] = performance_figure(store, name, out_dir)
+    if sweeps:
+        out["e-sweep"] = e_sweep_figure(store, sweeps, out_dir)
+    for name in names:
+        env = (store.experiment_config(name) or {}).get("env")
+        has_c = any(store.preferences(name, agent) for agent in ("dpefe", "aif-t1"))
+        if name.endswith("learned-c") and has_c and (env in mazes or env in MAZE_NAMES):
+            maze = mazes[env][0] if env in mazes else load_maze(env)
+            out[f"learned-c:{name}"] = learned_c_figure(store, name, out_dir, maze=maze)
+    for name in dict.fromkeys([*names, COMPLEXITY]):
+        if store.timings(name):
+            out[f"complexity:{name}"] = complexity_figure(store, name, out_dir)
+    for name, (maze, goal) in mazes.items():
+        out[f"maze:{name}"] = maze_figure(maze, out_dir, goal=goal)
+    return out
