@@ -99,15 +99,12 @@ def test_settings_set_fields_and_agent_options():
     ],
 )
 def test_bad_settings_are_refused_naming_the_field(tmp_path, setting, field):
-    from dpefe._src.experiments.orchestration import check_units
-
     store = ResultsStore(tmp_path)
     with pytest.raises(ConfigError) as err:
         exp = Experiment(agents=("dpefe",), seeds=1, episodes=1).with_settings([setting])
         run_experiment(exp, store)
     assert err.value.field == field
     assert store.experiments() == []  # nothing registered
-    assert callable(check_units)
 
 
 def test_a_sweep_runs_one_unit_per_point_and_stores_each(tmp_path):
