@@ -112,23 +112,28 @@ def _add_backend(command) -> None:
 
 
 #: Options of ``dpefe run`` that describe the task and agents; a named experiment or TOML file fixes them.
-_TASK_OPTIONS = ("env", "stochastic", "noise", "goal_change", "agent")
+_TASK_OPTIONS = ("env", "stochastic", "noise", "goal_change", "agent", "model", "env_option")
 
 
 def _add_run(commands) -> None:
     """The ``run`` command and its options."""
-    from .envs.maze import MAZE_NAMES
-
     run = commands.add_parser(
         "run",
         help="run a named experiment, a TOML file, or agents on a maze, and print a per-episode summary",
         description="Run a named experiment of the paper (see 'dpefe list'), an experiment TOML file, or agents "
-        "on one of the paper's mazes (--env ...) for N seeds; print a per-episode summary (mean score, mean steps, "
+        "on a task (--env: a maze of the paper, tmaze, gym:ID, model:FILE.npz) for N seeds; print a per-episode "
+        "summary (mean score, mean steps, "
         "share of runs reaching the goal) and store every episode in DIR/results.sqlite. Runs already in the "
         "store are not run again, so an interrupted command resumes where it stopped.",
     )
     run.add_argument("experiment", nargs="?", default=None, metavar="EXPERIMENT", help="paper/NAME or FILE.toml")
-    run.add_argument("--env", default=None, choices=MAZE_NAMES, help="the maze (default: maze-11x11)")
+    run.add_argument("--env", default=None, metavar="ENV",
+                     help="maze-11x11 (default), maze-21x21, maze-31x31, tmaze, gym:ID or model:FILE.npz")  # fmt: skip
+    run.add_argument("--env-option", action="append", default=None, metavar="KEY=VALUE", dest="env_option",
+                     help="an option of the task (e.g. --env-option map_name=8x8); repeatable")  # fmt: skip
+    run.add_argument("--model", default=None, choices=("true", "learned"),
+                     help="agents with a generative model get the task's true model or learn B (default: the "
+                     "task's: learned on the mazes, true where the task publishes one)")  # fmt: skip
     run.add_argument("--agent", default=None, type=_parse_agents, metavar="NAMES",
                      help="agent, or comma-separated agents, or 'all' (see 'dpefe list'; default: dpefe)")  # fmt: skip
     run.add_argument("--stochastic", action="store_true", default=None, help="25%% / 25%% noise (a POMDP)")
@@ -178,13 +183,16 @@ def _list(args: argparse.Namespace) -> int:
     width = max(len(n) for n in AGENTS)
     for name, cls in AGENTS.items():
         print(f"  {name:<{width}}  {cls.summary}")
-    print("environments (--env; add --stochastic [--noise paper|reference], --goal-change K):")
+    print("environments (--env; mazes take --stochastic [--noise paper|reference], --goal-change K):")
     for name in MAZE_NAMES:
         task = paper_task(name)
         print(
             f"  {name}  {task.num_states} free cells, goal {task.goal}, "
             f"step penalty {task.step_penalty:g}, time-out {task.max_steps}"
         )
+    print("  tmaze       the T-maze: a hidden context, a cue of --env-option validity=V (default 1)")
+    print("  gym:ID      a Gymnasium id with discrete spaces (FrozenLake-v1, CliffWalking-v1, Taxi-v4, MiniGrid-...)")
+    print("  model:F     your own POMDP from the arrays of F.npz (A, B, D, C or log_C, goals, ...)")
     print("experiments (dpefe run NAME; every one: dpefe reproduce):")
     width = max(len(n) for n in CATALOGUE)
     for name, entry in CATALOGUE.items():
@@ -202,12 +210,13 @@ def _experiments_of(args: argparse.Namespace) -> list:
     """The experiments ``dpefe run`` was asked for, with the command line's settings applied."""
     from .errors import ConfigError
     from .experiments.catalogue import CATALOGUE, paper_experiments
-    from .experiments.config import Experiment, load_toml
+    from .experiments.config import Experiment, load_toml, parse_setting
 
     given = [o for o in _TASK_OPTIONS if getattr(args, o) is not None]
     if args.experiment is None:
         fields = {"env": args.env or "maze-11x11", "stochastic": bool(args.stochastic), "noise": args.noise or "paper"}
-        fields.update(goal_change_every=args.goal_change, agents=args.agent or ("dpefe",))
+        fields.update(goal_change_every=args.goal_change, agents=args.agent or ("dpefe",), model=args.model)
+        fields["env_options"] = dict(parse_setting(text) for text in args.env_option or ())
         experiments = [Experiment.from_mapping(fields)]
     elif given:
         raise ConfigError(given[0].replace("_", "-"), f"is fixed by {args.experiment}; use --set to change a field")
@@ -270,8 +279,9 @@ def _run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     for experiment in experiments:
         task = experiment.task()
+        kind = getattr(task, "variant", f"{experiment.model_kind} model")
         print(
-            f"experiment {experiment.label}: {experiment.env} ({task.variant}, {task.num_states} states), "
+            f"experiment {experiment.label}: {task.name} ({kind}, {task.num_states} states), "
             f"agents {', '.join(experiment.agents)} ({experiment.preset} preset), {experiment.seeds} seeds x "
             f"{experiment.episodes} episodes -> {store.path}"
         )

@@ -153,3 +153,12 @@ class GridCopies:
             task = self.task
             rewards[active] = np.where(self.terminated[active], task.goal_reward, task.step_penalty)
         return rewards, stepped
+
+    def info(self) -> dict[str, np.ndarray]:
+        """``goal``, ``state`` (true positions), ``episode`` and ``success`` (an episode ends only at the goal)."""
+        return {
+            "goal": self.goal.copy(),
+            "state": self.position.copy(),
+            "episode": self.episode.copy(),
+            "success": self.terminated.copy(),
+        }

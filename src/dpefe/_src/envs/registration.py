@@ -4,6 +4,8 @@
 ``"-Stochastic"`` (paper noise), ``"-Reference"`` (the published code's noise), ``"-Stochastic-GoalChange"`` and
 ``"-Reference-GoalChange"`` (the goal moves every 10 episodes); each has the maze's time-out as
 ``max_episode_steps``, and ``gymnasium.make_vec`` gives the numpy vector env (``vector_entry_point``).
+``dpefe/TMaze-v0`` is the T-maze (kwargs ``validity``, ``precision``; 4 steps), and ``dpefe/MiniGrid-...`` the
+MiniGrid tasks as discrete ones (when minigrid is installed; see :mod:`dpefe._src.envs.minigrid`).
 """
 
 from __future__ import annotations
@@ -40,9 +42,23 @@ def make_vector_env(
     return GridWorldVectorEnv(paper_task(maze, **task), num_envs)
 
 
+def make_tmaze(validity: float = 1.0, precision: float = 3.0):  # noqa: ANN201
+    """One copy of the T-maze (the entry point of ``dpefe/TMaze-v0``); the time limit is the registry's."""
+    from .tabular import TabularEnv
+    from .tmaze import tmaze_task
+
+    return TabularEnv(tmaze_task(validity, precision=precision))
+
+
 def register_envs() -> tuple[str, ...]:
     """Register every id (once) and return them."""
-    ids = []
+    from .minigrid import register_minigrid_envs
+
+    if "dpefe/TMaze-v0" not in gymnasium.registry:
+        gymnasium.register(
+            id="dpefe/TMaze-v0", entry_point="dpefe._src.envs.registration:make_tmaze", max_episode_steps=4
+        )
+    ids = ["dpefe/TMaze-v0", *register_minigrid_envs()]
     for name in MAZE_NAMES:
         size = name.removeprefix("maze-")
         for suffix, kwargs in _VARIANTS:

@@ -61,6 +61,7 @@ import scipy.sparse as sp
 from .. import checks
 from ..checks import Choice
 from ..errors import ConfigError
+from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import sample_categorical
 from .maze import MAZE_NAMES, Maze, load_maze
 
@@ -204,6 +205,51 @@ class GridTask:
     def variant(self) -> Variant:
         """The rules in force."""
         return Variant(self.noise.value) if self.stochastic else Variant.DETERMINISTIC
+
+    # -- as a task of the runner ------------------------------------------------------------------------
+
+    #: Agents learn ``B`` (the paper's agents) unless given the true model.
+    default_model = "learned"
+    #: The paper's agents learn their preference when they first reach the goal.
+    log_C = None
+
+    @property
+    def name(self) -> str:
+        return self.maze.name
+
+    def true_model(self) -> GenerativeModel:
+        """The agents' true model: ``A`` (sparse; ``A = I`` when deterministic or in the reference noise model,
+        whose observation depends on the action), ``B`` as sparse slices, no preference (it is learned)."""
+        return GenerativeModel.create(self._known_likelihood(), self.transition_slices())
+
+    def learned_model(self, epsilon: float) -> GenerativeModel:
+        """The paper preset's model: ``A`` as in :meth:`true_model`, ``B`` a flat Dirichlet prior of ``epsilon``
+        per entry (stored sparse), the preference to be learned, ``D`` uniform."""
+        S, U = self.num_states, self.num_actions
+        return GenerativeModel.create(self._known_likelihood(), Dirichlet.flat((S, S, U), epsilon))
+
+    def _known_likelihood(self) -> sp.csr_array | FullyObserved:
+        return sp.csr_array(self.likelihood()) if self.variant is Variant.PAPER else FullyObserved(self.num_states)
+
+    def make_vector_env(self, num_envs: int):  # noqa: ANN201
+        """``num_envs`` copies (a :class:`~dpefe.GridWorldVectorEnv`)."""
+        from .vector import GridWorldVectorEnv
+
+        return GridWorldVectorEnv(self, num_envs)
+
+    def describe(self) -> dict:
+        """The task's settings, as stored with an experiment."""
+        return {
+            "env": self.maze.name,
+            "variant": str(self.variant),
+            "goal": self.goal,
+            "goal_reward": self.goal_reward,
+            "step_penalty": self.step_penalty,
+            "max_steps": self.max_steps,
+            "goal_change_every": self.goal_change_every,
+            "slip": self.slip,
+            "observation_noise": self.observation_noise,
+        }
 
     def transition_slices(self) -> list[sp.csr_array]:
         """The true ``B`` as ``U`` sparse slices ``B[:, :, u]`` ``[S, S]``: ``O(S)`` memory, for any maze size."""

@@ -1,13 +1,14 @@
-"""N independent copies of a grid-world task stepped at once (Gymnasium's vector-env API).
+"""N independent copies of a task stepped at once (Gymnasium's vector-env API, autoreset disabled).
 
-The copies run on :class:`~dpefe._src.envs.engine.GridCopies`: a copy's trajectory depends only on its own seed,
-actions and resets, never on the other copies of the batch.
+:class:`CopiesVectorEnv` is the API over an engine holding the state of N copies (:class:`Copies`): the grid
+worlds' :class:`~dpefe._src.envs.engine.GridCopies`, the tabular POMDPs' and Gymnasium environments' copies. A
+copy's trajectory depends only on its own seed, actions and resets, never on the other copies of the batch.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Protocol
 
 import gymnasium
 import numpy as np
@@ -20,11 +21,27 @@ from ..errors import ConfigError, InputError
 from .engine import GridCopies, TrueModel, check_seed
 from .rules import NUM_ACTIONS, GridTask
 
-__all__ = ["GridWorldVectorEnv"]
+__all__ = ["CopiesVectorEnv", "Copies", "GridWorldVectorEnv", "parse_seeds"]
 
 
-class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
-    """``num_envs`` independent copies of a :class:`~dpefe.GridTask`, stepped together.
+class Copies(Protocol):
+    """The state of N copies an engine steps: ``observation, terminated, truncated, success, elapsed [N]``."""
+
+    observation: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    elapsed: np.ndarray
+    seeds: list[int | None]
+
+    def reset(self, rows: np.ndarray, seeds: Sequence[int | None]) -> None: ...
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def info(self) -> dict[str, np.ndarray]: ...
+
+
+class CopiesVectorEnv(gymnasium.vector.VectorEnv):
+    """``num_envs`` independent copies of a task, stepped together.
 
     Autoreset is disabled (``metadata["autoreset_mode"] = AutoresetMode.DISABLED``): reset the copies that
     ended with ``reset(options={"reset_mask": mask})``. A copy that ended and is stepped again without a reset
@@ -34,26 +51,24 @@ class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
 
     Seeds (``reset(seed=...)``): ``None`` continues each copy's stream (copies never seeded get fresh
     entropy); an ``int`` ``s`` seeds copy ``i`` with ``s + i``; a list gives one seed (or ``None``) per copy.
-    A seeded copy restarts from scratch: stream, episode counter (0) and goal (the task's). With a
-    ``reset_mask`` only the masked copies reset, and only their seeds are used.
+    With a ``reset_mask`` only the masked copies reset, and only their seeds are used.
 
-    ``info`` holds ``"goal" [N]`` (each copy's current goal), ``"state" [N]`` (the true positions, for
-    analysis and tests, not for agents), ``"episode" [N]`` (episode index since the copy was seeded),
-    ``"elapsed_steps" [N]``, and after a step ``"stepped" [N]``.
-
-    Observations ``[N]`` int64 in ``0..S-1``, actions ``[N]`` int in ``0..3``; rewards ``[N]`` float64.
+    ``info`` holds the engine's entries (e.g. ``"state" [N]``, the true states, for analysis and tests, not for
+    agents), ``"elapsed_steps" [N]``, ``"success" [N]`` (the episode reached its goal) and after a step
+    ``"stepped" [N]``. Observations ``[N]`` int64, actions ``[N]`` ints; rewards ``[N]`` float64.
     """
 
-    def __init__(self, task: GridTask, num_envs: int) -> None:
-        if not isinstance(task, GridTask):
-            raise ConfigError("task", f"expected a GridTask, got {type(task).__name__}")
-        self.num_envs = checks.whole_number("num_envs", num_envs, low=1)
-        self._task = task
-        self._copies = GridCopies(task, self.num_envs)
+    #: Ended copies stay as they are until reset (the runner need not reset the copies of finished runs).
+    freezes_ended_copies = True
+
+    def __init__(self, copies: Copies, num_envs: int, num_obs: int, num_actions: int, max_steps: int | None) -> None:
+        self.num_envs = num_envs
+        self._copies = copies
+        self._max_steps = max_steps
         self.metadata = {"autoreset_mode": AutoresetMode.DISABLED, "render_modes": []}
         self.render_mode = None
-        self.single_observation_space = spaces.Discrete(task.num_observations)
-        self.single_action_space = spaces.Discrete(NUM_ACTIONS)
+        self.single_observation_space = spaces.Discrete(num_obs)
+        self.single_action_space = spaces.Discrete(num_actions)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
 
@@ -61,8 +76,6 @@ class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
     def seeds(self) -> tuple[int | None, ...]:
         """The seed each copy was last restarted with (``None`` before the first reset)."""
         return tuple(self._copies.seeds)
-
-    # -- the API ------------------------------------------------------------------------------------------
 
     def reset(
         self,
@@ -72,17 +85,7 @@ class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset all copies, or those of ``options["reset_mask"]`` (bool ``[N]``): ``(obs [N], info)``."""
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif checks.is_whole(seed):
-            base = check_seed(seed)
-            seeds = [base + i for i in range(n)]  # type: ignore[operator]
-        elif isinstance(seed, list | tuple | np.ndarray):
-            if len(seed) != n:
-                raise ConfigError("seed", f"a list of seeds must have num_envs={n} entries, got {len(seed)}")
-            seeds = [check_seed(s) for s in seed]
-        else:
-            raise ConfigError("seed", f"expected None, an int or a list of {n} seeds, got {type(seed).__name__}")
+        seeds = parse_seeds(seed, n)
         if options is not None and not isinstance(options, dict):
             raise ConfigError("options", f"expected a dict or None, got {type(options).__name__}")
         if options is not None and "reset_mask" in options:
@@ -97,7 +100,7 @@ class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step with ``actions [N]``: ``(obs, rewards, terminated, truncated, info)``, arrays ``[N]``.
 
-        ``truncated`` is set when a copy's step count in its episode reaches ``task.max_steps`` (it may be set
+        ``truncated`` is set when a copy's step count in its episode reaches the time-out (it may be set
         together with ``terminated``).
         """
         c = self._copies
@@ -107,26 +110,60 @@ class GridWorldVectorEnv(TrueModel, gymnasium.vector.VectorEnv):
                 "actions",
                 f"expected {self.num_envs} integer actions [N], got shape {a.shape} dtype {a.dtype}",
             )
-        if a.min() < 0 or a.max() >= NUM_ACTIONS:
-            raise InputError("actions", f"expected actions in 0..{NUM_ACTIONS - 1}, got {a.min()}..{a.max()}")
+        U = self.single_action_space.n
+        if a.min() < 0 or a.max() >= U:
+            raise InputError("actions", f"expected actions in 0..{U - 1}, got {a.min()}..{a.max()}")
         rewards, stepped = c.step(a.astype(np.intp, copy=False))
-        c.truncated |= stepped & (c.elapsed >= self._task.max_steps)
+        if self._max_steps is not None:
+            c.truncated |= stepped & (c.elapsed >= self._max_steps)
         info = self._info()
         info["stepped"] = stepped
         return c.observation.copy(), rewards, c.terminated.copy(), c.truncated.copy(), info
 
     def _info(self) -> dict[str, Any]:
-        c = self._copies
-        return {
-            "goal": c.goal.copy(),
-            "state": c.position.copy(),
-            "episode": c.episode.copy(),
-            "elapsed_steps": c.elapsed.copy(),
-        }
+        return {**self._copies.info(), "elapsed_steps": self._copies.elapsed.copy()}
+
+    def close_extras(self, **kwargs: Any) -> None:
+        close = getattr(self._copies, "close", None)
+        if close is not None:
+            close()
+
+
+class GridWorldVectorEnv(TrueModel, CopiesVectorEnv):
+    """``num_envs`` independent copies of a :class:`~dpefe.GridTask`, stepped together (see
+    :class:`CopiesVectorEnv`).
+
+    A seeded copy restarts from scratch: stream, episode counter (0) and goal (the task's). ``info`` holds
+    ``"goal" [N]`` (each copy's current goal), ``"state" [N]`` (the true positions), ``"episode" [N]`` (episode
+    index since the copy was seeded), ``"elapsed_steps" [N]``, ``"success" [N]`` and after a step ``"stepped"``.
+    ``truncated`` is set when a copy's step count in its episode reaches ``task.max_steps``.
+    """
+
+    def __init__(self, task: GridTask, num_envs: int) -> None:
+        if not isinstance(task, GridTask):
+            raise ConfigError("task", f"expected a GridTask, got {type(task).__name__}")
+        n = checks.whole_number("num_envs", num_envs, low=1)
+        self._task = task
+        super().__init__(GridCopies(task, n), n, task.num_observations, NUM_ACTIONS, task.max_steps)
 
     def __repr__(self) -> str:
         task = self._task
         return f"GridWorldVectorEnv({task.maze.name!r}, variant={task.variant!r}, num_envs={self.num_envs})"
+
+
+def parse_seeds(seed: object, n: int) -> list[int | None]:
+    """One seed (or ``None``) per copy from ``reset(seed=...)``: None, an int ``s`` (copy ``i`` gets ``s + i``)
+    or a list of ``n``."""
+    if seed is None:
+        return [None] * n
+    if checks.is_whole(seed):
+        base = check_seed(seed)
+        return [base + i for i in range(n)]  # type: ignore[operator]
+    if isinstance(seed, list | tuple | np.ndarray):
+        if len(seed) != n:
+            raise ConfigError("seed", f"a list of seeds must have num_envs={n} entries, got {len(seed)}")
+        return [check_seed(s) for s in seed]
+    raise ConfigError("seed", f"expected None, an int or a list of {n} seeds, got {type(seed).__name__}")
 
 
 def _check_reset_mask(mask: object, n: int) -> np.ndarray:

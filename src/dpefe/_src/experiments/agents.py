@@ -1,4 +1,7 @@
-"""Building an agent for a grid-world task, by command-line name and preset.
+"""Building an agent for a task, by command-line name, preset and model kind.
+
+Agents with a generative model get the task's true model (``model="true"``) or its learned-model prior
+(``"learned"``: ``B`` from a flat Dirichlet prior); the task gives the preference where it has one. On the mazes:
 
 Presets (:class:`Preset`):
 
@@ -15,21 +18,30 @@ through :class:`~dpefe._src.seeds.RunSeeds`.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
-
-import scipy.sparse as sp
 
 from .. import checks
 from ..agents import AGENTS, AIFT1Agent, CAIFAgent, DPEFEAgent, SIAgent
 from ..agents.active_inference import ActiveInferenceAgent
 from ..agents.protocol import Agent
 from ..checks import Choice
-from ..envs.rules import GridTask, Variant
+from ..envs.rules import GridTask
 from ..errors import ConfigError
-from ..model import Dirichlet, FullyObserved, GenerativeModel
+from ..model import GenerativeModel
 from ..seeds import RunSeeds, SeedLike
+from .tasks import Task
 
-__all__ = ["build_agent", "Preset", "REFERENCE_E", "PLANNING_AGENTS", "paper_prior", "FLAT_PRIOR"]
+__all__ = ["build_agent", "Preset", "ModelKind", "REFERENCE_E", "PLANNING_AGENTS", "paper_prior", "FLAT_PRIOR"]
+
+
+class ModelKind(Choice):
+    """What the agents with a generative model are given (``--model``)."""
+
+    #: The task's true ``A``, ``B`` (and preference, where the task has one).
+    TRUE = "true"
+    #: ``B`` learned from a flat Dirichlet prior (the paper's agents).
+    LEARNED = "learned"
 
 
 class Preset(Choice):
@@ -52,26 +64,26 @@ PLANNING_AGENTS = tuple(cls.name for cls in (DPEFEAgent, CAIFAgent, SIAgent))
 def paper_prior(task: GridTask, *, epsilon: float = FLAT_PRIOR) -> GenerativeModel:
     """The paper preset's model of ``task``: ``A`` known (the true sparse ``A`` in the paper's POMDP, else
     ``A = I``), ``B`` a flat Dirichlet prior of ``epsilon`` per entry, ``C`` to be learned, ``D`` uniform."""
-    S, U = task.num_states, task.num_actions
-    A = sp.csr_array(task.likelihood()) if task.variant is Variant.PAPER else FullyObserved(S)
-    return GenerativeModel.create(A, Dirichlet.flat((S, S, U), epsilon))
+    return task.learned_model(epsilon)
 
 
 def build_agent(
     name: str,
-    task: GridTask,
+    task: GridTask | Task,
     seeds: Sequence[SeedLike],
     *,
     preset: Preset | str = Preset.PAPER,
+    model: ModelKind | str | None = None,
     **options: object,
 ) -> Agent:
     """An agent named ``name`` (see ``AGENTS``) holding one run per seed, for ``task``.
 
     Args:
         seeds: the runs' seeds (see the module docstring).
-        preset: ``"paper"`` or ``"reference"``.
+        preset: ``"paper"`` or ``"reference"`` (the mazes only).
+        model: ``"true"`` or ``"learned"`` (None: the task's ``default_model``).
         options: the agent's settings (e.g. ``horizon=40``), replacing the preset's; active-inference agents also
-            take ``epsilon``, the flat prior count of ``B`` in the paper preset.
+            take ``epsilon``, the flat prior count of a learned ``B``.
 
     Raises:
         ConfigError: for an unknown agent or preset, or an option the agent does not take.
@@ -85,10 +97,16 @@ def build_agent(
     options = {k: v for k, v in options.items() if v is not None}
     if "epsilon" in options and not issubclass(cls, ActiveInferenceAgent):
         raise ConfigError("epsilon", f"not an option of {cls.__name__} (it has no generative model)")
+    kind = checks.choice("model", model or task.default_model, ModelKind)
     if preset is Preset.REFERENCE:
+        if not isinstance(task, GridTask) or kind is ModelKind.TRUE:
+            raise ConfigError("preset", "the reference preset is the published code's agents on the mazes")
         return _reference(cls, task, runs, options)
     if issubclass(cls, ActiveInferenceAgent):
-        prior = paper_prior(task, epsilon=options.pop("epsilon", FLAT_PRIOR))
+        epsilon = options.pop("epsilon", FLAT_PRIOR)
+        prior = task.true_model() if kind is ModelKind.TRUE else task.learned_model(epsilon)
+        if cls is AIFT1Agent and prior.log_C is not None:  # it learns its preference from the rewards (eq. 36)
+            prior = dataclasses.replace(prior, log_C=None)
         return cls(prior, seeds=agent_seeds, **options)
     return cls(task.num_observations, task.num_actions, seeds=agent_seeds, **options)
 

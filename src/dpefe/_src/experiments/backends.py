@@ -60,15 +60,14 @@ def default_workers() -> int:
 
 def run_batch_of(batch: Batch, progress: Progress | None = None) -> list[RunResult]:
     """Step the runs of ``batch`` through their episodes; their results in the order of ``batch.seeds``."""
-    from ..envs.vector import GridWorldVectorEnv
     from .agents import build_agent
     from .runner import run_batch
 
     exp, unit = batch.experiment, batch.unit
     task = exp.task()
     progress = progress or Progress()
-    env = GridWorldVectorEnv(task, len(batch.seeds))
-    agent = build_agent(unit.agent, task, list(batch.seeds), preset=exp.preset, **unit.options)
+    env = task.make_vector_env(len(batch.seeds))
+    agent = build_agent(unit.agent, task, list(batch.seeds), preset=exp.preset, model=exp.model, **unit.options)
     try:
         return run_batch(
             env,

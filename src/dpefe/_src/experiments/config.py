@@ -33,12 +33,12 @@ from typing import Any
 
 from .. import checks
 from ..checks import Choice
-from ..envs.maze import MAZE_NAMES
 from ..envs.rules import GridTask, Noise, paper_task
 from ..errors import ConfigError
-from .agents import PLANNING_AGENTS, Preset
+from .agents import PLANNING_AGENTS, ModelKind, Preset
+from .tasks import Task, check_env, is_maze, make_task
 
-__all__ = ["Experiment", "Unit", "GoalChange", "parse_setting", "load_toml"]
+__all__ = ["Experiment", "Unit", "GoalChange", "ModelKind", "parse_setting", "load_toml"]
 
 _AGENTS_NOTE = "see 'dpefe list'"
 
@@ -74,10 +74,15 @@ class Experiment:
     Attributes:
         name: its name in the store (default: from the task, e.g. ``maze-11x11-deterministic``).
         description: one line for ``dpefe list`` and the report.
-        env: the maze (``maze-11x11``, ``maze-21x21``, ``maze-31x31``).
-        stochastic: the noisy POMDP variant instead of the deterministic MDP.
+        env: the task (:mod:`dpefe._src.experiments.tasks`): a maze (``maze-11x11``, ``maze-21x21``,
+            ``maze-31x31``), ``tmaze``, ``gym:ID``, ``model:FILE.npz``, or a :class:`~dpefe.TabularTask`.
+        env_options: the task's options (not for the mazes), e.g. ``{"map_name": "8x8"}`` for
+            ``gym:FrozenLake-v1`` or ``{"validity": 0.9}`` for ``tmaze``.
+        model: ``"true"`` or ``"learned"``, what the agents with a generative model get (None: the task's default,
+            learned for the mazes, true for the others when they have one).
+        stochastic: the noisy POMDP variant instead of the deterministic MDP (mazes).
         noise: ``"paper"`` or ``"reference"`` (with ``stochastic``).
-        goal_change_every: the goal moves every K episodes (None: never).
+        goal_change_every: the goal moves every K episodes (None: never; mazes).
         goal_change: ``"discovered"`` (default) or ``"told"``, for the agents with a preference.
         step_penalty, max_steps: the task's step penalty and time-out (None: the paper's for the maze).
         agents: agent command-line names.
@@ -93,7 +98,9 @@ class Experiment:
 
     name: str | None = None
     description: str = ""
-    env: str = "maze-11x11"
+    env: Any = "maze-11x11"
+    env_options: Mapping[str, Any] = field(default_factory=dict)
+    model: ModelKind | None = None
     stochastic: bool = False
     noise: Noise = Noise.PAPER
     goal_change_every: int | None = None
@@ -119,8 +126,10 @@ class Experiment:
             raise ConfigError("name", f"expected a non-empty string, got {self.name!r}")
         if not isinstance(self.description, str):
             raise ConfigError("description", f"expected a string, got {self.description!r}")
-        if self.env not in MAZE_NAMES:
-            raise ConfigError("env", f"unknown environment {self.env!r}; known: {', '.join(MAZE_NAMES)}")
+        check_env(self.env)
+        put("env_options", _check_env_options(self.env_options, self.env))
+        if self.model is not None:
+            put("model", checks.choice("model", self.model, ModelKind))
         put("stochastic", checks.flag("stochastic", self.stochastic))
         put("noise", checks.choice("noise", self.noise, Noise))
         if self.noise is Noise.REFERENCE and not self.stochastic:
@@ -157,6 +166,20 @@ class Experiment:
         if self.batch_size is not None:
             put("batch_size", checks.whole_number("batch_size", self.batch_size, low=1))
         put("keep_preferences", checks.flag("keep_preferences", self.keep_preferences))
+        if not is_maze(self.env):
+            self._check_not_maze()
+
+    def _check_not_maze(self) -> None:
+        """The maze-only fields keep their defaults on other tasks; the reference preset is the mazes'."""
+        maze_only = {
+            "stochastic": self.stochastic, "noise": self.noise is not Noise.PAPER,
+            "goal_change_every": self.goal_change_every is not None, "step_penalty": self.step_penalty is not None,
+        }  # fmt: skip
+        for name, set_ in maze_only.items():
+            if set_:
+                raise ConfigError(name, f"is a setting of the mazes, not of {_env_name(self.env)}")
+        if self.preset is Preset.REFERENCE:
+            raise ConfigError("preset", "the reference preset is the published code's agents on the mazes")
 
     # ---------------------------------------------------------------- building
 
@@ -182,9 +205,12 @@ class Experiment:
         """This experiment with ``field=value`` or ``agent.option=value`` settings (``--set``) applied."""
         fields = self.to_mapping()
         options = {a: dict(o) for a, o in self.options.items()}
+        env_options = dict(self.env_options)
         for text in settings:
             key, value = parse_setting(text)
-            if "." in key:
+            if key.startswith("env_options."):
+                env_options[key.removeprefix("env_options.")] = value
+            elif "." in key:
                 agent, option = key.split(".", 1)
                 if agent not in self.agents:
                     raise ConfigError(key, f"{agent!r} is not an agent of this experiment ({', '.join(self.agents)})")
@@ -192,14 +218,19 @@ class Experiment:
             else:
                 fields[key] = value
         fields["options"] = options
+        fields["env_options"] = env_options
         return Experiment.from_mapping(fields)
 
     def to_mapping(self) -> dict[str, Any]:
-        """The fields as plain values (JSON- and TOML-ready; ``None`` fields left out)."""
+        """The fields as plain values (JSON- and TOML-ready but a task object given as ``env``; ``None`` fields
+        left out)."""
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if value is None:
+                continue
+            if f.name == "env":
+                out["env"] = value
                 continue
             if isinstance(value, Choice):
                 value = value.value
@@ -212,8 +243,10 @@ class Experiment:
 
     # ---------------------------------------------------------------- what it runs
 
-    def task(self) -> GridTask:
-        """The grid-world task."""
+    def task(self) -> GridTask | Task:
+        """The task: a grid world (:class:`GridTask`) or another :class:`~dpefe._src.experiments.tasks.Task`."""
+        if not is_maze(self.env):
+            return make_task(self.env, self.env_options, max_steps=self.max_steps)
         return paper_task(
             self.env,
             stochastic=self.stochastic,
@@ -224,12 +257,20 @@ class Experiment:
         )
 
     @property
+    def model_kind(self) -> ModelKind:
+        """What the agents with a model get: ``model``, or the task's default."""
+        return self.model or ModelKind(self.task().default_model)
+
+    @property
     def label(self) -> str:
         """The experiment's name in the store."""
         if self.name:
             return self.name
+        if not is_maze(self.env):
+            return self.task().name + ("" if self.model is None else f"-{self.model.value}-model")
         name = f"{self.env}-{self.task().variant}"
-        return name + (f"-goal-change-{self.goal_change_every}" if self.goal_change_every else "")
+        name += f"-goal-change-{self.goal_change_every}" if self.goal_change_every else ""
+        return name + ("" if self.model is None else f"-{self.model.value}-model")
 
     def seed_list(self) -> range:
         return range(self.seed_start, self.seed_start + self.seeds)
@@ -260,19 +301,10 @@ class Experiment:
     def task_config(self) -> dict[str, Any]:
         """The task and episode settings, as stored with the experiment."""
         task = self.task()
-        return {
-            "env": self.env,
-            "variant": str(task.variant),
-            "goal": task.goal,
-            "goal_reward": task.goal_reward,
-            "step_penalty": task.step_penalty,
-            "max_steps": task.max_steps,
-            "goal_change_every": task.goal_change_every,
-            "goal_change": self.goal_change.value,
-            "slip": task.slip,
-            "observation_noise": task.observation_noise,
-            "episodes": self.episodes,
-        }
+        config = {**task.describe(), "goal_change": self.goal_change.value, "episodes": self.episodes}
+        if self.model_kind.value != task.default_model:
+            config["model"] = self.model_kind.value
+        return config
 
     def unit_config(self, unit: Unit) -> dict[str, Any]:
         """A unit's resolved settings, as stored with each of its runs."""
@@ -327,6 +359,20 @@ def _setter(obj: object):
         object.__setattr__(obj, name, value)
 
     return put
+
+
+def _env_name(env: object) -> str:
+    return env if isinstance(env, str) else type(env).__name__
+
+
+def _check_env_options(options: object, env: object) -> dict[str, Any]:
+    if not isinstance(options, Mapping):
+        raise ConfigError("env_options", f"expected a table of the task's options, got {options!r}")
+    if options and is_maze(env):
+        raise ConfigError("env_options", f"{env} takes no options (use stochastic, noise, goal_change_every, ...)")
+    for key, value in options.items():
+        _check_value(f"env_options.{key}", value)
+    return dict(options)
 
 
 def _check_options(options: object, agents: tuple[str, ...]) -> dict[str, dict[str, Any]]:

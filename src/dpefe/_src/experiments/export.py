@@ -11,7 +11,10 @@ from .summary import summarise
 
 __all__ = ["export_csv", "EPISODE_COLUMNS", "SUMMARY_COLUMNS"]
 
-EPISODE_COLUMNS = ("experiment", "agent", "seed", "episode", "steps", "score", "reached_goal", "goal", "start")
+EPISODE_COLUMNS = (
+    "experiment", "agent", "seed", "episode", "steps", "score", "reached_goal", "goal", "start", "terminated",
+    "truncated",
+)  # fmt: skip
 SUMMARY_COLUMNS = ("experiment", "agent", "episode", "seeds", "mean_score", "se_score", "mean_steps", "goal_rate")
 
 

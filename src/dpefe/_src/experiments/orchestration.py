@@ -30,10 +30,10 @@ def check_units(experiment: Experiment) -> None:
     task = experiment.task()
     for unit in experiment.units():
         try:
-            build_agent(unit.agent, task, [0], preset=experiment.preset, **unit.options)
+            build_agent(unit.agent, task, [0], preset=experiment.preset, model=experiment.model, **unit.options)
         except ValueError as exc:
             field_name = getattr(exc, "field", None)
-            if field_name is None or field_name in ("agent", "preset"):
+            if field_name is None or field_name in ("agent", "preset", "model"):
                 raise
             from ..errors import ConfigError
 

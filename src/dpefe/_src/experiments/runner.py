@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..agents.protocol import Agent
+from ..errors import ConfigError
 from ..seeds import RunSeeds
 from .store import EpisodeRow
 
@@ -55,7 +56,9 @@ def run_batch(
 
     Args:
         env: a vector environment with autoreset disabled (``reset(seed=..., options={"reset_mask": m})``,
-            ``step(actions) -> (obs, rewards, terminated, truncated, info)``, ``info["goal"]`` optional).
+            ``step(actions) -> (obs, rewards, terminated, truncated, info)``); ``info["goal"]`` is optional, and
+            ``info["success"]`` says which episodes reached their goal (without it: a terminal step with a
+            positive reward).
         agent: an agent holding ``N`` runs.
         seeds: the runs' seeds (for the results); env_seeds: the copies' seeds.
         episodes: episodes per run.
@@ -66,10 +69,7 @@ def run_batch(
     Returns the results in the order of ``seeds``.
     """
     N = len(seeds)
-    obs, info = env.reset(seed=list(env_seeds))
-    if tell_goals:
-        agent.tell_goal(np.asarray(info["goal"]))
-    agent.reset(obs)
+    env, info = _start(env, agent, env_seeds, tell_goals)
     tally = _Tally(seeds, info, on_run, agent if keep_preferences else None)
     active = np.arange(N)
     actions = np.zeros(N, dtype=np.int64)
@@ -90,7 +90,8 @@ def run_batch(
         if ended.size == 0:
             continue
         agent.end_episode(ended)
-        finished, again = tally.end(ended, terminated, episodes)
+        success = info["success"] if "success" in info else terminated & (rewards > 0)
+        finished, again = tally.end(ended, (success, terminated, truncated), episodes)
         (on_episodes or int)(int(ended.size))
         if again.size:
             _restart(env, agent, tally, again, tell_goals)
@@ -98,6 +99,65 @@ def run_batch(
             active = np.setdiff1d(active, finished, assume_unique=True)
     heartbeat.flush()
     return tally.results()
+
+
+def _start(env, agent: Agent, env_seeds: Sequence[int], tell_goals: bool):  # noqa: ANN001, ANN202
+    """The first episode of every copy and run: ``(env, info)``. A vector env that resets copies by itself is
+    refused (the runner resets each copy when its run wants to); one that does not freeze ended copies is
+    wrapped in :class:`FreezeEnded`."""
+    from gymnasium.vector import AutoresetMode
+
+    mode = getattr(env, "metadata", {}).get("autoreset_mode", AutoresetMode.DISABLED)
+    if mode not in (AutoresetMode.DISABLED, AutoresetMode.DISABLED.value):
+        raise ConfigError(
+            "env",
+            f"the vector env resets its copies itself (autoreset_mode {mode}); make it with "
+            "vector_kwargs={'autoreset_mode': gymnasium.vector.AutoresetMode.DISABLED}",
+        )
+    if not getattr(env, "freezes_ended_copies", False):
+        env = FreezeEnded(env)
+    obs, info = env.reset(seed=list(env_seeds))
+    if tell_goals:
+        agent.tell_goal(np.asarray(info["goal"]))
+    agent.reset(obs)
+    return env, info
+
+
+class FreezeEnded:
+    """A vector env with autoreset disabled whose ended copies must be reset before the next step (Gymnasium's
+    ``SyncVectorEnv``, say), given the runner's semantics: a copy that ended stays as it was, with reward 0 and
+    its flags set, until it is reset. Its env is reset behind the scenes before each step; only copies whose runs
+    are done are ever stepped so, so the draws this takes change no row."""
+
+    freezes_ended_copies = True
+
+    def __init__(self, env) -> None:  # noqa: ANN001
+        self.env, self.num_envs = env, env.num_envs
+        self.ended = np.zeros(self.num_envs, dtype=bool)
+        self.last: tuple[np.ndarray, ...] = ()
+
+    def reset(self, *, seed=None, options=None):  # noqa: ANN001, ANN201
+        rows = np.ones(self.num_envs, dtype=bool) if not options else options["reset_mask"].copy()
+        obs, info = self.env.reset(seed=seed, options=options)  # Gymnasium pops the mask from the options
+        self.ended[rows] = False
+        return obs, info
+
+    def step(self, actions: np.ndarray):  # noqa: ANN201
+        held = self.ended.copy()
+        if held.any():
+            self.env.reset(options={"reset_mask": held})
+        obs, rewards, terminated, truncated, info = (np.array(x) if i < 4 else x for i, x in enumerate(
+            self.env.step(actions)))  # fmt: skip
+        if held.any():
+            for now, before in zip((obs, terminated, truncated), self.last, strict=True):
+                now[held] = before[held]
+            rewards[held] = 0.0
+        self.ended |= terminated | truncated
+        self.last = (obs.copy(), terminated.copy(), truncated.copy())
+        return obs, rewards, terminated, truncated, info
+
+    def close(self) -> None:
+        self.env.close()
 
 
 def _restart(env, agent: Agent, tally: _Tally, rows: np.ndarray, tell_goals: bool) -> None:  # noqa: ANN001
@@ -151,12 +211,14 @@ class _Tally:
         self.steps[rows] += 1
         self.score[rows] += rewards
 
-    def end(self, ended: np.ndarray, terminated: np.ndarray, episodes: int) -> tuple[np.ndarray, np.ndarray]:
-        """Record the episodes that ended in ``ended``; ``(runs finished, runs to reset)``."""
+    def end(self, ended: np.ndarray, outcome: tuple[np.ndarray, ...], episodes: int) -> tuple[np.ndarray, np.ndarray]:
+        """Record the episodes that ended in ``ended`` (``outcome``: success, terminated, truncated, ``[N]``
+        each); ``(runs finished, runs to reset)``."""
+        success, terminated, truncated = outcome
         for n in ended:
             row = EpisodeRow(
-                int(self.done[n]), int(self.steps[n]), float(self.score[n]), bool(terminated[n]), int(self.goal[n]),
-                int(self.start[n]),
+                int(self.done[n]), int(self.steps[n]), float(self.score[n]), bool(success[n]), int(self.goal[n]),
+                int(self.start[n]), bool(terminated[n]), bool(truncated[n]),
             )  # fmt: skip
             self.history[n].append(row)
         self.done[ended] += 1

@@ -4,9 +4,11 @@ Tables:
 
 - ``experiments(name, config, created)``: each experiment's resolved configuration (JSON): the task, episodes;
 - ``agents(experiment, agent, config)``: each agent's resolved configuration in that experiment (preset, options);
-- ``episodes(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, preset)``: one row per
-  episode; ``agent`` is the agent's command-line name, ``score`` the episode's total reward, ``goal`` and
-  ``start`` the goal's and the start's state;
+- ``episodes(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, preset, terminated,
+  truncated)``: one row per episode; ``agent`` is the agent's command-line name, ``score`` the episode's total
+  reward, ``reached_goal`` its success (the goal reached: the task's rule, else a terminal step with a positive
+  reward), ``goal`` and ``start`` the goal's and the start's state, ``terminated`` and ``truncated`` how it ended
+  (the task ended it, the time-out cut it; both may hold; NULL in stores written before they were kept);
 - ``runs(experiment, agent, seed, status, version, config, episodes, steps, seconds, started, finished, error)``:
   one row per run (one unit, one seed): ``status`` is ``running`` from when the run is handed to a worker,
   ``finished`` once its episodes are in (the episodes and this change are one transaction, so a store never holds
@@ -53,6 +55,8 @@ CREATE TABLE IF NOT EXISTS episodes (
     goal INTEGER,
     start INTEGER,
     preset TEXT NOT NULL DEFAULT 'paper',
+    terminated INTEGER,
+    truncated INTEGER,
     PRIMARY KEY (experiment, agent, seed, episode)
 );
 CREATE TABLE IF NOT EXISTS agents (
@@ -96,6 +100,8 @@ _RUN_COLUMNS = {
     "started": "TEXT NOT NULL DEFAULT ''",
     "error": "TEXT",
 }
+#: Columns added to ``episodes`` since its first form (NULL in old rows: not recorded).
+_EPISODE_COLUMNS = {"terminated": "INTEGER", "truncated": "INTEGER"}
 
 
 @dataclass(frozen=True)
@@ -108,6 +114,8 @@ class EpisodeRow:
     reached_goal: bool
     goal: int | None = None
     start: int | None = None
+    terminated: bool | None = None
+    truncated: bool | None = None
 
 
 class ResultsStore:
@@ -126,10 +134,11 @@ class ResultsStore:
             db = sqlite3.connect(self.path, timeout=60.0)
             try:
                 db.executescript(_SCHEMA)
-                have = {r[1] for r in db.execute("PRAGMA table_info(runs)")}
-                for column, kind in _RUN_COLUMNS.items():
-                    if column not in have:
-                        db.execute(f"ALTER TABLE runs ADD COLUMN {column} {kind}")
+                for table, columns in (("runs", _RUN_COLUMNS), ("episodes", _EPISODE_COLUMNS)):
+                    have = {r[1] for r in db.execute(f"PRAGMA table_info({table})")}
+                    for column, kind in columns.items():
+                        if column not in have:
+                            db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
                 db.commit()
             finally:
                 db.close()
@@ -265,14 +274,16 @@ class ResultsStore:
                 e.goal,
                 e.start,
                 preset,
+                None if e.terminated is None else int(e.terminated),
+                None if e.truncated is None else int(e.truncated),
             )
             for e in episodes
         ]
         with self._connect() as db:
             db.executemany(
                 "INSERT OR REPLACE INTO episodes "
-                "(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, preset) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, preset, terminated, "
+                "truncated) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 rows,
             )
             started = db.execute(
@@ -333,8 +344,12 @@ class ResultsStore:
             return [(a, json.loads(c)) for a, c in rows]
 
     def episodes(self, experiment: str | None = None, agent: str | None = None) -> list[tuple]:
-        """Rows ``(experiment, agent, seed, episode, steps, score, reached_goal, goal, start)`` in key order."""
-        query = "SELECT experiment, agent, seed, episode, steps, score, reached_goal, goal, start FROM episodes"
+        """Rows ``(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, terminated,
+        truncated)`` in key order."""
+        query = (
+            "SELECT experiment, agent, seed, episode, steps, score, reached_goal, goal, start, terminated, truncated "
+            "FROM episodes"
+        )
         clauses, args = [], []
         if experiment is not None:
             clauses.append("experiment = ?")

@@ -1,0 +1,270 @@
+"""Your own POMDP as the world: a :class:`TabularTask` simulates the model it is given, so one set of arrays is both
+the agents' model and the environment they act in.
+
+The world samples ``s_0 ~ D``, ``o_t ~ A[:, s_t]`` and ``s_{t+1} ~ B[:, s_t, u_t]``. Entering state ``s`` pays
+``rewards[s]``; entering a ``terminal`` state ends the episode, and entering a ``goal`` state counts as success
+(``reached_goal`` in the store). An episode is truncated after ``max_steps`` steps.
+
+Each copy draws 2 uniforms per reset (start state, first observation) and 2 per step (next state, observation)
+from its own stream, so its trajectory depends only on its seed, its actions and its resets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium
+import numpy as np
+import scipy.sparse as sp
+
+from .. import checks
+from ..errors import ConfigError, InputError, ModelError
+from ..model import Dirichlet, FullyObserved, GenerativeModel
+from ..seeds import UniformStreams, sample_categorical
+from ..tables import ColumnTable
+from .engine import check_seed
+from .vector import CopiesVectorEnv
+
+__all__ = ["TabularTask", "TabularCopies", "TabularVectorEnv", "TabularEnv"]
+
+
+@dataclass(frozen=True, eq=False)
+class TabularTask:
+    """A POMDP task given by arrays; build it with :meth:`create`.
+
+    Attributes:
+        model: the true model (``A, B, D``; its ``log_C``, if any, is the preference agents are given).
+        rewards: ``[S]`` reward of entering each state.
+        terminal: ``[S]`` bool, states whose entry ends the episode.
+        goals: ``[S]`` bool, states whose entry is a success.
+        max_steps: the time-out.
+        name: the task's name in the store.
+    """
+
+    model: GenerativeModel
+    rewards: np.ndarray
+    terminal: np.ndarray
+    goals: np.ndarray
+    max_steps: int
+    name: str = "custom"
+
+    @classmethod
+    def create(
+        cls,
+        model: GenerativeModel,
+        *,
+        goals: Sequence[int] = (),
+        terminal: Sequence[int] | None = None,
+        rewards: object | None = None,
+        max_steps: int = 100,
+        name: str = "custom",
+    ) -> TabularTask:
+        """A task simulating ``model`` (unbatched, with known ``A`` and ``B``).
+
+        Args:
+            goals: the states whose entry is a success.
+            terminal: the states whose entry ends the episode (default: the goals).
+            rewards: ``[S]`` reward of entering each state (default: 1 for a goal, 0 elsewhere).
+            max_steps: the time-out.
+        """
+        if not isinstance(model, GenerativeModel):
+            raise ConfigError("model", f"expected a GenerativeModel, got {type(model).__name__}")
+        if model.batch_shape:
+            raise ModelError("model", f"the world is one model; got batch axes {model.batch_shape}")
+        if isinstance(model.A, Dirichlet) or isinstance(model.B, Dirichlet) or isinstance(model.D, Dirichlet):
+            raise ModelError("model", "the world needs known A, B and D, not Dirichlet counts")
+        S = model.num_states
+        goal_mask = _state_mask("goals", goals, S)
+        terminal_mask = goal_mask.copy() if terminal is None else _state_mask("terminal", terminal, S)
+        if rewards is None:
+            reward = goal_mask.astype(float)
+        else:
+            try:
+                reward = np.array(rewards, dtype=float)
+            except (TypeError, ValueError):
+                raise ModelError("rewards", f"expected {S} numbers [S], got {rewards!r}") from None
+            if reward.shape != (S,) or not np.all(np.isfinite(reward)):
+                raise ModelError("rewards", f"expected {S} finite rewards [S], got shape {reward.shape}")
+        steps = checks.whole_number("max_steps", max_steps, low=1, high=10**9)
+        for x in (goal_mask, terminal_mask, reward):
+            x.setflags(write=False)
+        return cls(model, reward, terminal_mask, goal_mask, steps, str(name))
+
+    @property
+    def num_states(self) -> int:
+        return self.model.num_states
+
+    @property
+    def num_observations(self) -> int:
+        return self.model.num_obs
+
+    @property
+    def num_actions(self) -> int:
+        return self.model.num_actions
+
+    #: Agents get the true model unless told to learn ``B``.
+    default_model = "true"
+
+    def true_model(self) -> GenerativeModel:
+        """The model the world simulates (with its preference)."""
+        return self.model
+
+    def learned_model(self, epsilon: float) -> GenerativeModel:
+        """The true ``A``, ``C`` and ``D`` with ``B`` a flat Dirichlet prior of ``epsilon`` per entry."""
+        m = self.model
+        B = Dirichlet.flat((m.num_states, m.num_states, m.num_actions), epsilon)
+        return GenerativeModel.create(m.A, B, D=m.D, E=m.E, log_C=m.log_C)
+
+    def make_vector_env(self, num_envs: int) -> TabularVectorEnv:
+        """``num_envs`` copies of the task."""
+        return TabularVectorEnv(self, num_envs)
+
+    def describe(self) -> dict[str, Any]:
+        """The task's settings, as stored with an experiment."""
+        return {
+            "env": self.name,
+            "states": self.num_states,
+            "observations": self.num_observations,
+            "actions": self.num_actions,
+            "goals": np.flatnonzero(self.goals).tolist(),
+            "terminal": np.flatnonzero(self.terminal).tolist(),
+            "max_steps": self.max_steps,
+        }
+
+
+def _state_mask(field: str, states: Sequence[int], S: int) -> np.ndarray:
+    mask = np.zeros(S, dtype=bool)
+    for s in states:
+        if not checks.is_whole(s) or not 0 <= s < S:
+            raise ConfigError(field, f"expected state indices in 0..{S - 1}, got {s!r}")
+        mask[int(s)] = True
+    return mask
+
+
+def _slots(columns: object, num_rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """The nonzeros of every column of a stochastic matrix, as ``(idx [*cols, W], p [*cols, W])`` (zero-padded)."""
+    if isinstance(columns, ColumnTable):
+        if np.any(columns.base > 0):
+            raise ModelError("B", "the world needs a known B, not a Dirichlet mean")
+        return columns.idx[0].astype(np.int64), columns.val[0] / columns.total[0][..., None]
+    dense = columns.toarray() if sp.issparse(columns) else np.asarray(columns, dtype=float)
+    table = ColumnTable.from_dense(dense[None], background=False)
+    return table.idx[0].astype(np.int64), table.val[0]
+
+
+class TabularCopies:
+    """The state of N copies of a :class:`TabularTask` (see the module docstring for the draws)."""
+
+    def __init__(self, task: TabularTask, n: int) -> None:
+        m = task.model
+        self.task, self.n = task, n
+        self._b_idx, self._b_p = _slots(m.B, m.num_states)  # [S, U, W]
+        self._observed = isinstance(m.A, FullyObserved)
+        if not self._observed:
+            self._a_idx, self._a_p = _slots(m.A, m.num_obs)  # [S, W]
+        self._D = np.asarray(m.D, dtype=float)
+        self.streams: UniformStreams | None = None
+        self.seeds: list[int | None] = [None] * n
+        self.state = np.zeros(n, dtype=np.int64)
+        self.observation = np.zeros(n, dtype=np.int64)
+        self.elapsed = np.zeros(n, dtype=np.int64)
+        self.terminated = np.zeros(n, dtype=bool)
+        self.truncated = np.zeros(n, dtype=bool)
+        self.success = np.zeros(n, dtype=bool)
+
+    def _observe(self, states: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if self._observed:
+            return states.copy()
+        return self._a_idx[states, sample_categorical(self._a_p[states], u)]
+
+    def reset(self, rows: np.ndarray, seeds: Sequence[int | None]) -> None:
+        """New episodes in copies ``rows``; ``seeds`` (``None``: continue the stream) restart a copy's stream."""
+        if self.streams is None and rows.size != self.n:
+            raise InputError("reset_mask", "the first reset must reset every copy (call reset() without a mask)")
+        fresh = self.streams is None
+        restart = [i for i, s in enumerate(seeds) if s is not None or fresh]
+        if restart:
+            chosen = [int(np.random.SeedSequence().entropy) if seeds[i] is None else seeds[i] for i in restart]
+            if self.streams is None:
+                self.streams = UniformStreams(chosen)
+            else:
+                self.streams.reseed(rows[restart], chosen)
+            for r, s in zip(rows[restart], chosen, strict=True):
+                self.seeds[r] = s
+        u = self.streams.draw(rows, size=2)
+        self.state[rows] = sample_categorical(np.broadcast_to(self._D, (rows.size, self._D.size)), u[:, 0])
+        self.observation[rows] = self._observe(self.state[rows], u[:, 1])
+        for flags in (self.elapsed, self.terminated, self.truncated, self.success):
+            flags[rows] = 0
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Step the copies that have not ended: ``(rewards [N], stepped [N])``; ended copies are frozen."""
+        if self.streams is None:
+            raise InputError("reset", "call reset() before step()")
+        stepped = ~(self.terminated | self.truncated)
+        active = np.flatnonzero(stepped)
+        rewards = np.zeros(self.n)
+        if active.size:
+            u = self.streams.draw(active, size=2)
+            s, a = self.state[active], actions[active]
+            s_next = self._b_idx[s, a, sample_categorical(self._b_p[s, a], u[:, 0])]
+            self.state[active] = s_next
+            self.observation[active] = self._observe(s_next, u[:, 1])
+            self.elapsed[active] += 1
+            rewards[active] = self.task.rewards[s_next]
+            self.terminated[active] = self.task.terminal[s_next]
+            self.success[active] = self.task.goals[s_next]
+        return rewards, stepped
+
+    def info(self) -> dict[str, np.ndarray]:
+        """``state`` (the true states) and ``success``."""
+        return {"state": self.state.copy(), "success": self.success.copy()}
+
+
+class TabularVectorEnv(CopiesVectorEnv):
+    """``num_envs`` copies of a :class:`TabularTask` (see :class:`~dpefe._src.envs.vector.CopiesVectorEnv`)."""
+
+    def __init__(self, task: TabularTask, num_envs: int) -> None:
+        if not isinstance(task, TabularTask):
+            raise ConfigError("task", f"expected a TabularTask, got {type(task).__name__}")
+        n = checks.whole_number("num_envs", num_envs, low=1)
+        self.task = task
+        super().__init__(TabularCopies(task, n), n, task.num_observations, task.num_actions, task.max_steps)
+
+
+class TabularEnv(gymnasium.Env[int, int]):
+    """One copy of a :class:`TabularTask` as a ``gymnasium.Env``: the same draws as a vector copy with its seed.
+    It has no time limit of its own (a registered id adds one)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: TabularTask) -> None:
+        if not isinstance(task, TabularTask):
+            raise ConfigError("task", f"expected a TabularTask, got {type(task).__name__}")
+        self.task = task
+        self._copies = TabularCopies(task, 1)
+        self.observation_space = gymnasium.spaces.Discrete(task.num_observations)
+        self.action_space = gymnasium.spaces.Discrete(task.num_actions)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[int, dict[str, Any]]:
+        seed = check_seed(seed)
+        super().reset(seed=seed)
+        if seed is None and self._copies.streams is None:
+            seed = self.np_random_seed
+        self._copies.reset(np.arange(1), [seed])
+        return int(self._copies.observation[0]), self._info()
+
+    def step(self, action: int) -> tuple[int, float, bool, bool, dict[str, Any]]:
+        if isinstance(action, np.ndarray) and action.shape == ():
+            action = action.item()
+        U = self.task.num_actions
+        if not checks.is_whole(action) or not 0 <= action < U:
+            raise InputError("action", f"expected an integer in 0..{U - 1}, got {action!r}")
+        c = self._copies
+        rewards, _ = c.step(np.array([action], dtype=np.intp))
+        return int(c.observation[0]), float(rewards[0]), bool(c.terminated[0]), False, self._info()
+
+    def _info(self) -> dict[str, Any]:
+        return {"state": int(self._copies.state[0]), "success": bool(self._copies.success[0])}
