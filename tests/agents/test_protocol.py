@@ -23,7 +23,7 @@ TASKS = {
 }
 #: Sophisticated inference's tree over noisy observations grows fast; depth 2 keeps it to a fraction of a second.
 OPTIONS = {("si", "stochastic"): {"horizon": 2}}
-NO_REFERENCE = ("caif", "si")
+NO_REFERENCE = ("caif", "si", "si-dpefe")
 
 CASES = [
     pytest.param(name, variant, preset, id=f"{name}-{variant}-{preset}")
@@ -51,7 +51,7 @@ def run(name, variant, preset, seeds, episodes=3):
 
 
 def test_agents_registry_names_every_class():
-    assert list(AGENTS) == ["dpefe", "aif-t1", "caif", "si", "q-learning", "dyna-q", "random"]
+    assert list(AGENTS) == ["dpefe", "aif-t1", "caif", "si", "si-dpefe", "q-learning", "dyna-q", "random"]
     for name, cls in AGENTS.items():
         assert cls.name == name and cls.summary
 
@@ -229,6 +229,7 @@ def test_unknown_replan_lists_the_choices():
         ("dpefe", "best", "preset"),
         ("caif", "reference", "preset"),
         ("si", "reference", "preset"),
+        ("si-dpefe", "reference", "preset"),
     ],
 )
 def test_build_agent_refuses_unknown_agent_or_preset(name, preset, field):

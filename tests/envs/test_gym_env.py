@@ -21,7 +21,8 @@ def test_the_expected_ids_are_registered() -> None:
     for size in TIMEOUTS:
         for variant in ("", "-Stochastic", "-Reference", "-Stochastic-GoalChange", "-Reference-GoalChange"):
             assert f"dpefe/Maze{size}{variant}-v0" in ENV_IDS
-    assert len(ENV_IDS) == 15
+    assert "dpefe/TMaze-v0" in ENV_IDS
+    assert len([i for i in ENV_IDS if "Maze" in i and "TMaze" not in i]) == 15
     assert all(i in gymnasium.registry for i in ENV_IDS)
 
 
@@ -33,7 +34,10 @@ def test_registration_is_idempotent() -> None:
     assert dpefe.envs.ENV_IDS == ENV_IDS
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+MAZE_IDS = [i for i in ENV_IDS if i.startswith("dpefe/Maze")]
+
+
+@pytest.mark.parametrize("env_id", [*MAZE_IDS, "dpefe/TMaze-v0"])
 def test_check_env_passes_without_warnings(env_id: str) -> None:
     env = gymnasium.make(env_id)
     with warnings.catch_warnings(record=True) as caught:
@@ -42,7 +46,7 @@ def test_check_env_passes_without_warnings(env_id: str) -> None:
     assert not caught, [str(w.message) for w in caught]
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", MAZE_IDS)
 def test_make_gives_the_paper_task_with_its_time_out(env_id: str) -> None:
     env = gymnasium.make(env_id)
     size = env_id.split("Maze")[1].split("-")[0]

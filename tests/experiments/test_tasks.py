@@ -31,7 +31,9 @@ def _chain(S: int = 6) -> GenerativeModel:
 
 def test_your_own_model_runs_through_the_runner_and_the_store(tmp_path):
     task = TabularTask.create(_chain(), goals=[5], max_steps=30, name="corridor")
-    experiment = Experiment(env=task, agents=("dpefe", "random"), seeds=3, episodes=4, horizon=8)
+    experiment = Experiment(
+        env=task, agents=("dpefe", "random"), options={"dpefe": {"alpha": 64}}, seeds=3, episodes=4, horizon=8
+    )
     store = ResultsStore(tmp_path)
     run_experiment(experiment, store, backend="serial")
     dpefe, random = summarise(store, "corridor")
@@ -48,7 +50,8 @@ def test_a_model_file_runs_from_the_command_line(tmp_path, capsys):
     path = tmp_path / "corridor.npz"
     np.savez(path, A=m.dense_A(), B=m.dense_B(), D=m.D, log_C=m.log_C, goals=[5], max_steps=30)
     out = tmp_path / "runs"
-    argv = ["run", "--env", f"model:{path}", "--agent", "dpefe", "--seeds", "2", "--episodes", "3"]
+    argv = ["run", "--env", f"model:{path}", "--agent", "dpefe", "--seeds", "2", "--episodes", "3", "--set"]
+    argv += ["dpefe.alpha=64"]
     assert main([*argv, "--out", str(out), "--backend", "serial", "--quiet"]) == 0
     assert "reached the goal 100%" in capsys.readouterr().out
     np.savez(tmp_path / "bad.npz", A=m.dense_A())
@@ -63,7 +66,7 @@ def test_the_tmaze_and_a_gym_task_run_on_the_process_backend(tmp_path):
     si, random = summarise(store, "tmaze")
     assert si.reached.mean() > random.reached.mean()
     lake = Experiment(env="gym:FrozenLake-v1", env_options={"is_slippery": False}, agents=("dpefe",), seeds=2,
-                      episodes=3, model="true")  # fmt: skip
+                      episodes=3, model="true", options={"dpefe": {"alpha": 64}})  # fmt: skip
     run_experiment(lake, store, backend="process", workers=2)
     (dpefe,) = summarise(store, lake.label)
     assert np.all(dpefe.reached) and np.all(dpefe.steps == 6)
