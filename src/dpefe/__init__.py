@@ -37,6 +37,7 @@ from ._src.planning.classical import PolicyEFE, caif_efe, first_action_marginal,
 from ._src.planning.dp import dp_efe, efe_at_belief
 from ._src.planning.one_step import one_step_efe
 from ._src.planning.sophisticated import SearchTree, si_efe, si_search
+from ._src.pymdp_models import from_pymdp, to_pymdp
 from ._src.seeds import RunSeeds
 from ._src.version import __version__
 
@@ -46,6 +47,12 @@ _LAZY: dict[str, tuple[str, str]] = {
     "GridWorldVectorEnv": ("dpefe.envs", "GridWorldVectorEnv"),
     "make_vector_env": ("dpefe.envs", "make_vector_env"),
     "ENV_IDS": ("dpefe.envs", "ENV_IDS"),
+    "TabularTask": ("dpefe._src.envs.tabular", "TabularTask"),
+    "tmaze_model": ("dpefe._src.envs.tmaze", "tmaze_model"),
+    "tmaze_task": ("dpefe._src.envs.tmaze", "tmaze_task"),
+    "GymTask": ("dpefe._src.envs.gym_tasks", "GymTask"),
+    "MiniGridDiscrete": ("dpefe._src.envs.minigrid", "MiniGridDiscrete"),
+    "ModelKind": ("dpefe._src.experiments.agents", "ModelKind"),
     "Preset": ("dpefe._src.experiments.agents", "Preset"),
     "build_agent": ("dpefe._src.experiments.agents", "build_agent"),
     "Experiment": ("dpefe._src.experiments.config", "Experiment"),
@@ -82,6 +89,14 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "ACTION_NAMES",
+    "from_pymdp",
+    "to_pymdp",
+    "TabularTask",
+    "tmaze_model",
+    "tmaze_task",
+    "GymTask",
+    "MiniGridDiscrete",
+    "ModelKind",
     "AGENTS",
     "AIFConfig",
     "AIFT1Agent",

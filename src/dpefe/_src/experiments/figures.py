@@ -40,6 +40,7 @@ __all__ = [
     "learned_c_figure",
     "complexity_figure",
     "maze_figure",
+    "task_figure",
     "draw_all",
     "COLOURS",
     "colours",
@@ -55,10 +56,12 @@ COLOURS: dict[str, str] = {
     "random": "#7f7f7f",
     "caif": "#9467bd",
     "si": "#8c564b",
+    "si-dpefe": "#e377c2",
 }
 #: Colours of the labels not in :data:`COLOURS` (points of a sweep, mazes), in order of appearance.
 FALLBACK_COLOURS = ("#17becf", "#e377c2", "#bcbd22", "#393b79", "#637939", "#843c39", "#7b4173", "#3182bd")
-_NAMES = {"dpefe": "DPEFE", "dyna-q": "Dyna-Q", "q-learning": "Q-learning", "aif-t1": "AIF (T = 1)", "random": "random"}
+_NAMES = {"dpefe": "DPEFE", "dyna-q": "Dyna-Q", "q-learning": "Q-learning", "aif-t1": "AIF (T = 1)", "random": "random",
+          "caif": "CAIF", "si": "SI", "si-dpefe": "SI + DPEFE leaves"}  # fmt: skip
 #: The paper's sizes for the analytic orders of the complexity figure.
 PAPER_S, PAPER_U, PAPER_T = 100, 4, 80
 _E_SWEEP = "paper/e-sweep"
@@ -95,7 +98,8 @@ def colours(labels: Iterable[str]) -> dict[str, str]:
 
 
 def _stem(experiment: str) -> str:
-    return experiment.replace("/", "_")
+    """A file name for ``experiment``: "/" and ":" (``paper/...``, ``gym:...``) as "_"."""
+    return experiment.replace("/", "_").replace(":", "_")
 
 
 def _style() -> AbstractContextManager:
@@ -509,6 +513,42 @@ def complexity_figure(store: ResultsStore, experiment: str, out_dir: str | Path)
         return _save(fig, out_dir, "complexity" if experiment == COMPLEXITY else _stem(experiment) + "-complexity")
 
 
+# ---------------------------------------------------------------------------------------------- tasks
+
+
+def _smoothed(x: np.ndarray, window: int) -> np.ndarray:
+    """The running mean of ``x`` over the last ``window`` entries (fewer at the start)."""
+    c = np.cumsum(np.insert(x, 0, 0.0))
+    n = np.arange(1, x.size + 1)
+    lo = np.maximum(n - window, 0)
+    return (c[n] - c[lo]) / (n - lo)
+
+
+def task_figure(store: ResultsStore, experiments: Iterable[str], out_dir: str | Path, stem: str) -> list[Path]:
+    """Success rate (the goal reached) and mean return per episode of each agent, one row per experiment (e.g.
+    the true and the learned model of one task), as running means over 10 episodes of the means over seeds.
+    Written as ``<stem>-tasks``."""
+    names = [e for e in experiments if summarise(store, e)]
+    with _style():
+        fig = _new_figure(10.0, 3.2 * max(len(names), 1))
+        axes = fig.subplots(max(len(names), 1), 2, squeeze=False)
+        for row, name in zip(axes, names, strict=False):
+            summaries = summarise(store, name)
+            for s in summaries:
+                colour = colours([x.agent for x in summaries])[s.agent]
+                x = np.arange(1, s.score.shape[1] + 1)
+                row[0].plot(x, _smoothed(s.goal_rate, 10), color=colour, label=display_name(s.agent))
+                row[1].plot(x, _smoothed(s.mean_score, 10), color=colour, label=display_name(s.agent))
+            row[0].set_ylim(-0.02, 1.02)
+            row[0].set_ylabel("success rate")
+            row[1].set_ylabel("mean return")
+            for ax in row:
+                ax.set_title(f"{name} ({_seeds_text(summaries)})", fontsize=9)
+                ax.set_xlabel("episode (running mean over 10)")
+        axes[0][1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
+        return _save(fig, out_dir, _stem(stem) + "-tasks")
+
+
 # ---------------------------------------------------------------------------------------------- all
 
 
@@ -518,8 +558,9 @@ def draw_all(
     """Every figure ``store`` supports, into ``out_dir``: ``performance:<experiment>`` for each experiment with
     episodes (not the e sweeps, ``paper/e-sweep...``), ``e-sweep`` if there are e sweeps, ``learned-c:<experiment>``
     for each experiment named ``...learned-c`` with stored preferences (on ``mazes[env]``, else the packaged
-    maze), ``complexity:<experiment>`` for each experiment with timings, and ``maze:<name>`` for each entry
-    ``name -> (maze, goal)`` of ``mazes``. Returns ``{figure key: paths written}``."""
+    maze), ``complexity:<experiment>`` for each experiment with timings, ``tasks:<task>`` for the experiments on
+    other tasks (grouped by task), and ``maze:<name>`` for each entry ``name -> (maze, goal)`` of ``mazes``.
+    Returns ``{figure key: paths written}``."""
     from ..envs.maze import MAZE_NAMES, load_maze
 
     out: dict[str, list[Path]] = {}
@@ -540,6 +581,21 @@ def draw_all(
     for name in dict.fromkeys([*names, COMPLEXITY]):
         if store.timings(name):
             out[f"complexity:{name}"] = complexity_figure(store, name, out_dir)
+    for task, group in _task_groups(store, run).items():
+        out[f"tasks:{task}"] = task_figure(store, group, out_dir, task)
     for name, (maze, goal) in mazes.items():
         out[f"maze:{name}"] = maze_figure(maze, out_dir, goal=goal)
     return out
+
+
+def _task_groups(store: ResultsStore, names: Iterable[str]) -> dict[str, list[str]]:
+    """The experiments on tasks other than the mazes, grouped by task (their true- and learned-model runs)."""
+    from ..envs.maze import MAZE_NAMES
+
+    groups: dict[str, list[str]] = {}
+    for name in names:
+        env = (store.experiment_config(name) or {}).get("env")
+        if env is not None and env not in MAZE_NAMES:
+            task = re.sub(r"-(true|learned)-model$", "", name)
+            groups.setdefault(task, []).append(name)
+    return groups
