@@ -107,3 +107,19 @@ def test_the_command_line_takes_env_options_and_the_model(tmp_path, capsys):
     assert "gym:FrozenLake-v1-is_slippery=False-learned-model" in out
     assert main(["run", "--env", "gym:FrozenLake-v1", "--stochastic", "--out", str(tmp_path)]) == 2
     assert "stochastic: is a setting of the mazes" in capsys.readouterr().err
+
+
+def test_report_draws_a_task_figure_with_both_models(tmp_path):
+    from dpefe._src.experiments.figures import draw_all
+
+    store = ResultsStore(tmp_path)
+    for model in ("true", "learned"):
+        experiment = Experiment(env="gym:CliffWalking-v1", model=model, agents=("q-learning", "random"), seeds=2,
+                                episodes=3, max_steps=50)  # fmt: skip
+        run_experiment(experiment, store, backend="serial")
+    figures = draw_all(store, tmp_path / "figures", mazes={})
+    paths = figures["tasks:gym:CliffWalking-v1"]
+    png = next(p for p in paths if p.suffix == ".png")
+    assert png.stat().st_size > 10_000 and ":" not in png.name
+    svg = next(p for p in paths if p.suffix == ".svg").read_text()
+    assert svg.count("success rate") == 2 and "learned-model" in svg
