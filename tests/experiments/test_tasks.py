@@ -77,7 +77,8 @@ def test_learned_and_true_models_are_separate_experiments():
     learned = Experiment(env="gym:CliffWalking-v1", model="learned")
     default = Experiment(env="gym:CliffWalking-v1")
     assert true.label != learned.label
-    assert default.model_kind.value == "true" and "model" not in default.task_config()
+    assert default.model_kind.value == "true" and default.task_config()["model"] == "true"
+    assert "model" not in Experiment(env="maze-11x11").task_config()  # as the stores written before it
     assert learned.task_config()["model"] == "learned"
 
 

@@ -302,7 +302,7 @@ class Experiment:
         """The task and episode settings, as stored with the experiment."""
         task = self.task()
         config = {**task.describe(), "goal_change": self.goal_change.value, "episodes": self.episodes}
-        if self.model_kind.value != task.default_model:
+        if self.model_kind.value != task.default_model or not is_maze(self.env):
             config["model"] = self.model_kind.value
         return config
 

@@ -163,19 +163,30 @@ def _settings(store: ResultsStore) -> list[str]:
         if c.get("kind") == "complexity":
             lines.append(f"- **{name}**: planner timings (see the complexity figure)")
             continue
-        move = (
-            f"goal moves every {c['goal_change_every']} episodes ({c.get('goal_change', 'discovered')})"
-            if c.get("goal_change_every")
-            else "fixed goal"
-        )
-        lines.append(
-            f"- **{name}**: {c.get('env')} {c.get('variant')}, goal cell {c.get('goal')}, {move}, step penalty "
-            f"{c.get('step_penalty'):g}, time-out {c.get('max_steps')} steps, {c.get('episodes')} episodes"
-        )
+        if "variant" not in c:  # a task other than the mazes
+            options = ", ".join(f"{k}={v}" for k, v in (c.get("options") or {}).items())
+            lines.append(
+                f"- **{name}**: {c.get('env')}{f' ({options})' if options else ''}, {c.get('states')} states, "
+                f"{c.get('model')} model, time-out {c.get('max_steps')} steps, {c.get('episodes')} episodes"
+            )
+        else:
+            lines.append(_maze_settings(name, c))
         for agent, cfg in store.agents(name):
             options = ", ".join(f"{k}={v}" for k, v in cfg.get("options", {}).items()) or "preset defaults"
             lines.append(f"  - {agent}: {cfg.get('preset')} preset, {options}; moved goal {cfg.get('goal')}")
     return lines
+
+
+def _maze_settings(name: str, c: dict) -> str:
+    move = (
+        f"goal moves every {c['goal_change_every']} episodes ({c.get('goal_change', 'discovered')})"
+        if c.get("goal_change_every")
+        else "fixed goal"
+    )
+    return (
+        f"- **{name}**: {c.get('env')} {c.get('variant')}, goal cell {c.get('goal')}, {move}, step penalty "
+        f"{c.get('step_penalty'):g}, time-out {c.get('max_steps')} steps, {c.get('episodes')} episodes"
+    )
 
 
 def write_report(store: ResultsStore, path: str | Path, figures: Mapping[str, Sequence[Path]], *, title: str) -> Path:

@@ -35,13 +35,13 @@ def reproduction_plan(preset: Preset | str = Preset.PAPER, *, quick: bool = Fals
 
 def draw_figures(store: ResultsStore, out: Path) -> dict[str, list[Path]]:
     """Every figure the store supports, in ``out``, with a picture of each maze the store's experiments use."""
-    from ..envs.maze import load_maze
+    from ..envs.maze import MAZE_NAMES, load_maze
     from .figures import draw_all
 
     mazes = {}
     for name in store.experiments():
         config = store.experiment_config(name) or {}
-        if "env" in config and config["env"] not in mazes:
+        if config.get("env") in MAZE_NAMES and config["env"] not in mazes:
             mazes[config["env"]] = (load_maze(config["env"]), config.get("goal"))
     return draw_all(store, out, mazes=mazes)
 
