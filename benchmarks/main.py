@@ -10,6 +10,7 @@ from collections.abc import Callable, Sequence
 from .common import machine
 from .peers import peers
 from .planning import against_horizon, against_states, dense_against_bare_loop, replan
+from .si_dpefe import si_dpefe
 from .stepping import memory, stepping, whole_episodes
 
 SECTIONS: dict[str, Callable[[bool], list[str]]] = {
@@ -21,6 +22,7 @@ SECTIONS: dict[str, Callable[[bool], list[str]]] = {
     "horizon": against_horizon,
     "states": against_states,
     "peers": peers,
+    "si-dpefe": si_dpefe,
 }
 
 

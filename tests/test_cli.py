@@ -83,7 +83,7 @@ def test_stochastic_reference_variant_and_preset_run(tmp_path, capsys):
     [
         (["run", "--seeds", "0"], "--seeds"),
         (["run", "--agent", "alphazero"], "--agent"),
-        (["run", "--env", "maze-5x5"], "--env"),
+        (["run", "--env", "maze-5x5"], "env: unknown environment"),
         (["run", "--episodes", "many"], "--episodes"),
         (["run", "--agent", "q-learning", "--horizon", "5"], "horizon"),
         (["run", "--agent", "caif", "--preset", "reference"], "preset"),

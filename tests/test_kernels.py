@@ -1,16 +1,21 @@
 """The compiled kernels against the numpy rules they transcribe, bit for bit where the arithmetic is the same:
-inverse-CDF sampling, the grid world's step, and the tabular Q-learning and Dyna-Q updates."""
+inverse-CDF sampling, the grid world's step, and the tabular Q-learning and Dyna-Q updates; to 1e-12 where it is
+not: the digamma function and the novelty of Dirichlet columns stored as a background plus slots."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.special import digamma as scipy_digamma
 
 from dpefe import DynaQAgent, QLearningAgent, paper_task
+from dpefe._src.efe import novelty_weights
 from dpefe._src.envs.rules import outcome_tables, step_cells
 from dpefe._src.kernels.grid import step_copies
+from dpefe._src.kernels.novelty import column_novelty, digamma
 from dpefe._src.kernels.streams import sample_rows
 from dpefe._src.seeds import sample_categorical
+from dpefe._src.tables import ColumnTable
 
 
 def test_compiled_sampling_is_numpys_inverse_cdf():
@@ -128,3 +133,35 @@ def test_compiled_dyna_q_replays_are_the_numpy_loop():
             numpy_q_step(Q, o, a, model_reward[rows, o, a], model_next[rows, o, a], model_term[rows, o, a], 0.5, 1.0)
         np.testing.assert_allclose(agent.Q, Q, rtol=0, atol=0)
         obs = nxt
+
+
+def test_compiled_digamma_is_scipys():
+    x = np.concatenate([np.logspace(-16, 12, 400), np.linspace(0.5, 30.0, 300), [1.0, 2.0, 9.999, 10.0, 10.001]])
+    got = np.array([digamma(v) for v in x])
+    want = scipy_digamma(x)
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("base", [0.0, 1e-8, 0.7])
+def test_compiled_column_novelty_is_the_dense_sum_of_weights(base):
+    """A table of counts (a background ``base`` plus slots) and the same counts dense: ``sum_i m_i W_i`` per
+    column agrees to 1e-12."""
+    rng = np.random.default_rng(5)
+    n, S, U = 9, 6, 3
+    counts = np.full((1, n, S, U), base)
+    extra = rng.random((1, n, S, U)) * 5 * (rng.random((1, n, S, U)) < 0.4)
+    extra[0, rng.integers(n, size=(S, U)), np.arange(S)[:, None], np.arange(U)] += 1.0  # no empty column
+    counts += extra
+    table = ColumnTable.from_dense(counts, background=True)
+    table.total = table.base * n + table.val.sum(axis=-1)
+    total = counts.sum(axis=1, keepdims=True)
+    want = np.sum(counts / total * novelty_weights(counts / total, total), axis=1)[0]  # [S, U]
+    got = np.array(
+        [
+            [column_novelty(table.base[0, s, u], table.total[0, s, u], table.fill[0, s, u], table.val[0, s, u], n)
+             for u in range(U)]
+            for s in range(S)
+        ]
+    )  # fmt: skip
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert want.min() > 0

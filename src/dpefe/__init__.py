@@ -26,6 +26,7 @@ from ._src.agents.dpefe import BeyondHorizon, DPEFEAgent, DPEFEConfig, Replan
 from ._src.agents.engines import Engine
 from ._src.agents.forward import CAIFAgent, CAIFConfig, SIAgent, SIConfig
 from ._src.agents.protocol import Agent, AgentConfig
+from ._src.agents.si_dpefe import SIDPEFEAgent, SIDPEFEConfig
 from ._src.envs.maze import MAZE_NAMES, Maze, load_maze
 from ._src.envs.rules import ACTION_NAMES, EAST, NORTH, SOUTH, WEST, GridTask, Noise, Variant, paper_task
 from ._src.errors import ConfigError, ExperimentFailed, InputError, IntractableError, ModelError
@@ -36,6 +37,7 @@ from ._src.model import Dirichlet, FullyObserved, GenerativeModel
 from ._src.planning.classical import PolicyEFE, caif_efe, first_action_marginal, policy_posterior
 from ._src.planning.dp import dp_efe, efe_at_belief
 from ._src.planning.one_step import one_step_efe
+from ._src.planning.si_dpefe import si_dpefe_efe, si_dpefe_search
 from ._src.planning.sophisticated import SearchTree, si_efe, si_search
 from ._src.pymdp_models import from_pymdp, to_pymdp
 from ._src.seeds import RunSeeds
@@ -91,6 +93,10 @@ __all__ = [
     "ACTION_NAMES",
     "from_pymdp",
     "to_pymdp",
+    "si_dpefe_efe",
+    "si_dpefe_search",
+    "SIDPEFEAgent",
+    "SIDPEFEConfig",
     "TabularTask",
     "tmaze_model",
     "tmaze_task",

@@ -59,8 +59,9 @@ def test_floor_is_the_documented_one():
 # --------------------------------------------------------------------------------------------- reference
 
 
-def loop_dp_efe(A, B, C, T, gamma, ambiguity=True):
-    """The recursion of eq. 32 with scalar loops over k, u, s, s', u' (and o): no vectorisation, no shortcuts."""
+def loop_dp_efe(A, B, C, T, gamma, ambiguity=True, extra=None):
+    """The recursion of eq. 32 with scalar loops over k, u, s, s', u' (and o): no vectorisation, no shortcuts.
+    ``extra[u][s]``, if given, is added to the immediate term of each column (the novelty tests' term)."""
     O, S = len(A), len(A[0])
     U = len(B[0][0])
     log_c = [math.log(max(float(C[o]), FLOOR)) for o in range(O)]
@@ -86,7 +87,7 @@ def loop_dp_efe(A, B, C, T, gamma, ambiguity=True):
             if ambiguity:
                 for sn in range(S):
                     amb += float(B[sn][s][u]) * H[sn]
-            immediate[u][s] = risk + amb
+            immediate[u][s] = risk + amb + (0.0 if extra is None else extra[u][s])
     G = [[[0.0] * S for _ in range(U)] for _ in range(T)]
     for u in range(U):
         for s in range(S):

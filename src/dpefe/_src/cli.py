@@ -94,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--quick", action="store_true", help="fewer steps and repeats (about a minute)")
     bench.add_argument("sections", nargs="*", metavar="SECTION", help="stepping, memory, episodes, replan, dense, "
-                       "horizon, states, peers (default: all)")  # fmt: skip
+                       "horizon, states, peers, si-dpefe (default: all)")  # fmt: skip
     bench.set_defaults(handler=_bench)
     return parser
 
@@ -148,7 +148,10 @@ def _add_run(commands) -> None:
     run.add_argument("--seeds", type=_positive, default=None, metavar="N", help="runs per agent (default: 5)")
     run.add_argument("--seed-start", type=_non_negative, default=None, metavar="S", help="first seed (default: 0)")
     run.add_argument("--episodes", type=_positive, default=None, metavar="M", help="episodes per run (default: 20)")
-    run.add_argument("--horizon", type=_positive, default=None, metavar="T", help="planning horizon of dpefe/caif/si")
+    run.add_argument("--horizon", type=_positive, default=None, metavar="T",
+                     help="planning horizon of dpefe, caif, si and si-dpefe")  # fmt: skip
+    run.add_argument("--depth", type=_non_negative, default=None, metavar="K",
+                     help="si-dpefe: depth of the tree search before the DPEFE leaves (default 2)")  # fmt: skip
     run.add_argument("--batch-size", type=_positive, default=None, metavar="K", help="runs stepped together")
     run.add_argument("--out", default="runs", metavar="DIR", help="where results.sqlite is kept (default: runs)")
     run.add_argument("--name", default=None, help="experiment name in the store (default: from the task)")
@@ -237,7 +240,8 @@ def _experiments_of(args: argparse.Namespace) -> list:
     }  # fmt: skip
     if "name" in overrides and len(experiments) > 1:
         raise ConfigError("name", f"{args.experiment} holds {len(experiments)} experiments; --name names one")
-    return [Experiment.from_mapping({**e.to_mapping(), **overrides}).with_settings(args.settings) for e in experiments]
+    settings = [*([f"si-dpefe.depth={args.depth}"] if args.depth is not None else []), *args.settings]
+    return [Experiment.from_mapping({**e.to_mapping(), **overrides}).with_settings(settings) for e in experiments]
 
 
 class _Bar:

@@ -43,6 +43,7 @@ from ..checks import Choice
 from ..errors import ConfigError
 from ..maths import log_stable, onehot, softmax
 from ..model import Dirichlet, GenerativeModel
+from ..planning.inputs import learns, novelty_scale
 from ..seeds import SeedLike
 from .engines import Engine, make_engine
 from .protocol import Agent, AgentConfig
@@ -78,6 +79,10 @@ class ActiveInferenceConfig(AgentConfig):
         goal_doubt: an agent that learned its goal by reaching it stops preferring it after seeing that outcome
             this many times in one episode without the episode ending (default 3, so that a noisy observation
             of the goal is not taken for a moved goal; 0: never).
+        novelty: the weight ``eta >= 0`` of the novelty, the expected information gain about the learned ``A``
+            and ``B`` (their Dirichlet counts), in the expected free energy the agent plans with:
+            ``G = risk + ambiguity - eta (novelty_A + novelty_B)`` (default 0: none; 1 is pymdp's
+            ``use_param_info_gain=True``). A positive weight needs a learned ``A`` or ``B``.
     """
 
     learning_rate: float = 1.0
@@ -87,6 +92,7 @@ class ActiveInferenceConfig(AgentConfig):
     alpha: float = 1.0
     engine: Engine = Engine.AUTO
     goal_doubt: int = 3
+    novelty: float = 0.0
 
     def __post_init__(self) -> None:
         _set(self, "learning_rate", checks.positive("learning_rate", self.learning_rate))
@@ -96,6 +102,7 @@ class ActiveInferenceConfig(AgentConfig):
         _set(self, "alpha", checks.precision("alpha", self.alpha))
         _set(self, "engine", checks.choice("engine", self.engine, Engine))
         _set(self, "goal_doubt", checks.whole_number("goal_doubt", self.goal_doubt))
+        _set(self, "novelty", checks.positive("novelty", self.novelty, allow_zero=True))
 
 
 def _set(config: object, name: str, value: object) -> None:
@@ -122,6 +129,7 @@ class ActiveInferenceAgent(Agent):
         if not isinstance(model, GenerativeModel):
             raise ConfigError("model", f"expected a GenerativeModel, got {type(model).__name__}")
         self.config = self.Config.build(config, options, owner=type(self).__name__)
+        novelty_scale(self.config.novelty, learned=learns(model), owner=type(self).__name__)
         super().__init__(model.num_obs, model.num_actions, seeds=seeds)
         N, S = self.num_runs, model.num_states
         if model.batch_shape not in ((), (N,)):

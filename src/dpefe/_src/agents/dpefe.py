@@ -163,7 +163,8 @@ class DPEFEAgent(ActiveInferenceAgent):
         stale = rows[self._plan_version[rows] != self.model_version[rows]]
         if stale.size:
             cfg = self.config
-            self.engine.planner.plan(stale, self.log_C[stale], self._T, cfg.gamma, cfg.ambiguity, self._G)
+            planner = self.engine.planner
+            planner.plan(stale, self.log_C[stale], self._T, cfg.gamma, cfg.ambiguity, self._G, novelty=cfg.novelty)
             self._plan_version[stale] = self.model_version[stale]
             self.plans_computed[stale] += 1
 
@@ -188,10 +189,14 @@ class DPEFEAgent(ActiveInferenceAgent):
 
         # Under "episode", a table is only recomputed when a plan starts, never within it.
         self._refresh_plans(rows if cfg.replan is not Replan.EPISODE else rows[restart])
-        efe = self.engine.plan_efe(rows, self._G, np.minimum(clock, T - 1))
-        p = self._softmax_actions(efe)
+        p = self._softmax_actions(self._plan_values(rows, np.minimum(clock, T - 1)))
         p[clock >= T] = 1.0 / self.num_actions
         return p
+
+    def _plan_values(self, rows: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """``[k, U]``: the expected free energy of each action at decision ``steps[i]`` of the plan of
+        ``rows[i]``, under its belief, ``sum_s qs[s] G[k, u, s]`` (eq. 34)."""
+        return self.engine.plan_efe(rows, self._G, steps)
 
     def _after_act(self, rows: np.ndarray, actions: np.ndarray) -> None:
         self._clock[rows] += 1

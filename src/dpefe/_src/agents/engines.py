@@ -1,8 +1,9 @@
 """Engines: where an active-inference agent's beliefs and counts live, and the steps that change them.
 
 Both engines hold N runs and do the same maths (perception eq. 10 and eq. 8, learning eq. 11 and
-eq. 13, the one-step expected free energy, the value of a DPEFE plan under a belief); the tests check that
-they agree.
+eq. 13, the one-step expected free energy with the novelty of what is learned, the value of a DPEFE plan under a
+belief); the tests check that they agree. The novelty of a learned part is that of the counts its means were
+last refreshed from (the counts of the last episode with ``refresh="episode"``).
 
 - :class:`SparseEngine`: transitions as column tables (a Dirichlet state is a flat background plus the counted
   entries), beliefs as their support, compiled kernels (:mod:`dpefe._src.kernels.beliefs`). A step costs
@@ -17,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..checks import Choice
+from ..efe import novelty_weights, state_efe
 from ..errors import ConfigError
 from ..inference import infer_states, predict_all_actions, predict_states, support_groups, truncate
 from ..learning import add_likelihood_counts, add_transition_counts
@@ -108,7 +110,7 @@ class SparseEngine:
         self.supp = np.zeros((runs, S), dtype=np.int32)
         self.nsupp = np.zeros(runs, dtype=np.int32)
         self.bg = np.zeros(runs)
-        self.planner = TablePlanner(self.model, self.likelihood)
+        self.planner = TablePlanner(self.model, self.likelihood, dirichlet=self.counts is not None)
 
     @staticmethod
     def _counts(B: object, runs: int) -> ColumnTable | None:
@@ -161,15 +163,15 @@ class SparseEngine:
         self.model.assign(rows, self.counts.select(rows))
         return change
 
-    def one_step_efe(self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool) -> np.ndarray:
-        """``G [k, U]``: risk plus ambiguity of each action's predicted belief; ``log_c [N, O]`` (every run)."""
+    def one_step_efe(self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool, novelty: float = 0.0) -> np.ndarray:
+        """``G [k, U]``: risk plus ambiguity of each action's predicted belief, minus ``novelty`` times the novelty
+        of a learned ``B``; ``log_c [N, O]`` (every run)."""
         out = np.empty((rows.size, self.model.cols[1]))
         lik = self.likelihood
         lc = np.ascontiguousarray(log_c, dtype=float)
-        threads = self._threads()
-        self._k.one_step_efe(
-            rows, self.belief, self._arrays(self.model), lc, lik.kind, lik.csc, lik.h, ambiguity, threads, out
-        )
+        eta = float(novelty) if self.counts is not None else 0.0
+        table, threads = self._arrays(self.model), self._threads()
+        self._k.one_step_efe(rows, self.belief, table, lc, lik.kind, lik.csc, lik.h, ambiguity, eta, threads, out)
         return out
 
     def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:
@@ -181,6 +183,11 @@ class SparseEngine:
         """``(A [O, S], B [S, S, U])`` of run ``n`` as dense arrays (for the forward planners)."""
         t = self.model.select(np.array([0 if self.model.runs == 1 else n]))
         return self.A, t.mean()[0]
+
+    def dense_totals(self, n: int) -> tuple[None, np.ndarray | None]:
+        """The column totals of run ``n``'s counts, ``(a_total, b_total [S, U])``, None for a known part (for the
+        novelty of the forward planners)."""
+        return None, None if self.counts is None else self.model.total[n]
 
     @property
     def A(self) -> np.ndarray:
@@ -219,6 +226,12 @@ def _dense_likelihood(a_kind, a_rows, S) -> np.ndarray:
     return sp.csr_array((data, indices, indptr), shape=(indptr.size - 1, S)).toarray()
 
 
+def _column_totals(counts: np.ndarray, axis: int) -> np.ndarray:
+    """The sums of ``counts`` along its column axis, each a sum of one contiguous block, so that a run's totals
+    do not depend on the batch it is in (numpy may reduce along a strided axis in another order)."""
+    return np.ascontiguousarray(np.moveaxis(counts, axis, -1)).sum(axis=-1)
+
+
 class DenseEngine:
     """Beliefs and means as dense arrays, stepped with numpy (module docstring)."""
 
@@ -233,9 +246,13 @@ class DenseEngine:
         self.A = dirichlet_mean(self.a, axis=-2) if self.a is not None else model.dense_A()
         self.b = self._counts(model.B, runs, (S, S, U))
         self.B = dirichlet_mean(self.b, axis=-3) if self.b is not None else model.dense_B()
+        # The column totals of the counts the means were last refreshed from (their novelty): [N, S], [N, S, U].
+        self.a_total = None if self.a is None else _column_totals(self.a, -2)
+        self.b_total = None if self.b is None else _column_totals(self.b, -3)
         self.qs = np.zeros((runs, S))
         B_runs = self.B if self.B.ndim == 4 else np.broadcast_to(self.B, (runs, *self.B.shape))
-        self.planner = _DensePlanner(None if isinstance(model.A, FullyObserved) else self.A, B_runs)
+        A = None if isinstance(model.A, FullyObserved) else self.A
+        self.planner = _DensePlanner(A, B_runs, a_total=self.a_total, b_total=self.b_total)
 
     @staticmethod
     def _counts(part: object, runs: int, shape: tuple[int, ...]) -> np.ndarray | None:
@@ -271,17 +288,21 @@ class DenseEngine:
                 r, u = rows[part, None], actions[part, None]
                 touched = (np.take_along_axis(qs_prev[part], cols, axis=1) > 0)[..., None]
                 old = self.B[r, :, cols, u]  # [k, K, S']
-                new = np.where(touched, dirichlet_mean(self.b[r, :, cols, u], axis=-1), old)
+                counts = self.b[r, :, cols, u]
+                new = np.where(touched, dirichlet_mean(counts, axis=-1), old)
                 change[part] = np.abs(new - old).max(axis=(1, 2))
                 self.B[r, :, cols, u] = new
+                self.b_total[r, cols, u] = np.where(touched[..., 0], counts.sum(axis=-1), self.b_total[r, cols, u])
         if self.a is not None:
             for part, (cols,) in support_groups([qs], self.tol):
                 r = rows[part, None]
                 touched = (np.take_along_axis(qs[part], cols, axis=1) > 0)[..., None]
                 old = self.A[r, :, cols]  # [k, K, O]
-                new = np.where(touched, dirichlet_mean(self.a[r, :, cols], axis=-1), old)
+                counts = self.a[r, :, cols]
+                new = np.where(touched, dirichlet_mean(counts, axis=-1), old)
                 change[part] = np.maximum(change[part], np.abs(new - old).max(axis=(1, 2)))
                 self.A[r, :, cols] = new
+                self.a_total[r, cols] = np.where(touched[..., 0], counts.sum(axis=-1), self.a_total[r, cols])
         return change
 
     def end_episode(self, rows: np.ndarray) -> np.ndarray | None:
@@ -292,19 +313,39 @@ class DenseEngine:
             new = dirichlet_mean(self.b[rows], axis=-3)
             change = np.maximum(change, np.abs(new - self.B[rows]).max(axis=(1, 2, 3)))
             self.B[rows] = new
+            self.b_total[rows] = _column_totals(self.b[rows], -3)
         if self.a is not None:
             new = dirichlet_mean(self.a[rows], axis=-2)
             change = np.maximum(change, np.abs(new - self.A[rows]).max(axis=(1, 2)))
             self.A[rows] = new
+            self.a_total[rows] = _column_totals(self.a[rows], -2)
         return change
 
-    def one_step_efe(self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool) -> np.ndarray:
-        from ..efe import state_efe
-
-        qs_next = predict_all_actions(self.B, self.qs[rows], models=rows, tol=self.tol)
+    def one_step_efe(self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool, novelty: float = 0.0) -> np.ndarray:
+        qs_next = predict_all_actions(self.B, self.qs[rows], models=rows, tol=self.tol)  # [k, U, S]
         A = self.A[rows] if self.A.ndim == 3 else self.A
         h = entropy(A, axis=-2) if ambiguity else None
-        return state_efe(qs_next, A, log_c[rows], h_A=h)
+        G = state_efe(qs_next, A, log_c[rows], h_A=h)
+        if novelty > 0:
+            G = G - novelty * self._one_step_novelty(rows, qs_next)
+        return G
+
+    def _one_step_novelty(self, rows: np.ndarray, qs_next: np.ndarray) -> np.ndarray:
+        """``novelty_A + novelty_B`` of each row's prediction ``qs_next [k, U, S]`` under each action: ``[k, U]``;
+        ``W(b)`` only on the columns of the beliefs' supports."""
+        g = np.zeros(qs_next.shape[:2])
+        if self.a is not None:
+            A = self.A[rows]
+            W_a = novelty_weights(A, self.a_total[rows][:, None, :])
+            g += np.sum(np.einsum("kos,kus->kuo", A, qs_next) * np.einsum("kos,kus->kuo", W_a, qs_next), axis=-1)
+        if self.b is not None:
+            qs = self.qs[rows]
+            for part, (cols,) in support_groups([qs], self.tol):
+                r = rows[part, None]
+                W_b = novelty_weights(self.B[r, :, cols, :], self.b_total[r, cols, :][:, :, None, :])  # [k, K, S', U]
+                w = np.take_along_axis(qs[part], cols, axis=1)
+                g[part] += np.einsum("kjsu,kj,kus->ku", W_b, w, qs_next[part])
+        return g
 
     def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:
         g_k = G[rows, steps]  # [k, U, S]
@@ -315,7 +356,11 @@ class DenseEngine:
         B = self.B[n] if self.B.ndim == 4 else self.B
         return A, B
 
+    def dense_totals(self, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The column totals of run ``n``'s counts, ``(a_total [S], b_total [S, U])``, None for a known part."""
+        return (None if self.a is None else self.a_total[n]), (None if self.b is None else self.b_total[n])
+
     @property
     def nbytes(self) -> int:
-        arrays = (self.a, self.A, self.b, self.B, self.qs)
+        arrays = (self.a, self.A, self.a_total, self.b, self.B, self.b_total, self.qs)
         return sum(x.nbytes for x in arrays if x is not None)

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .. import checks
+from ..efe import PredictionNovelty
 from ..maths import log_stable, softmax
 from ..model import FullyObserved, GenerativeModel
 from ..planning.classical import check_enumeration_fits, enumerate_policies, first_action_marginal, policy_posterior
@@ -27,7 +28,7 @@ from ..planning.sophisticated import SearchSettings, search
 from ..seeds import SeedLike
 from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Engine, _set
 
-__all__ = ["CAIFAgent", "CAIFConfig", "SIAgent", "SIConfig"]
+__all__ = ["CAIFAgent", "CAIFConfig", "SIAgent", "SIConfig", "SearchOptions", "run_models"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -70,19 +71,16 @@ _SEARCH = SearchSettings._field_defaults
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class SIConfig(_ForwardConfig):
-    """Settings of :class:`SIAgent` (besides those of :class:`ActiveInferenceConfig`).
+class SearchOptions:
+    """How an agent's tree search is pruned and bounded (the fields of :class:`SearchSettings` besides ``gamma``
+    and ``ambiguity``, which the agent's config has too).
 
     Attributes:
-        horizon: ``T``, search depth (default 3).
-        gamma: precision of ``Q(u | o) = softmax(-gamma G)`` inside the search (default 1).
-        ambiguity: include the expected-ambiguity term (default True).
         prune: prune the search (default True): future actions with ``Q(u | o) < action_threshold`` and
             observations with ``Q(o | u) < observation_threshold`` are not expanded (both default 1/16).
         memory_limit, force: as for :class:`CAIFConfig`, per search.
     """
 
-    horizon: int = 3
     prune: bool = _SEARCH["prune"]
     action_threshold: float = _SEARCH["action_threshold"]
     observation_threshold: float = _SEARCH["observation_threshold"]
@@ -93,22 +91,41 @@ class SIConfig(_ForwardConfig):
         """The search's settings, checked."""
         return SearchSettings(**{name: getattr(self, name) for name in SearchSettings._fields}).checked()
 
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class SIConfig(SearchOptions, _ForwardConfig):
+    """Settings of :class:`SIAgent` (besides those of :class:`ActiveInferenceConfig` and :class:`SearchOptions`).
+
+    Attributes:
+        horizon: ``T``, search depth (default 3).
+        gamma: precision of ``Q(u | o) = softmax(-gamma G)`` inside the search (default 1).
+        ambiguity: include the expected-ambiguity term (default True).
+    """
+
+    horizon: int = 3
+
     def __post_init__(self) -> None:
         super().__post_init__()
         self.settings()
 
 
+def run_models(agent: ActiveInferenceAgent, rows: np.ndarray):
+    """For each of ``rows`` (position ``i``, run ``n``), that run's model as the forward planners read it: yields
+    ``(i, n, A, B, novelty)`` with dense means ``A [O, S]`` (None for ``A = I``) and ``B [S, S, U]``, and the
+    :class:`~dpefe._src.efe.PredictionNovelty` of the agent's ``novelty`` weight (None without)."""
+    identity = isinstance(agent.prior.A, FullyObserved)
+    for i, n in enumerate(rows):
+        A, B = agent.engine.dense_model(int(n))
+        a_total, b_total = agent.engine.dense_totals(int(n))
+        novelty = PredictionNovelty.of(agent.config.novelty, A, a_total, B, b_total)
+        yield i, n, (None if identity else A), B, novelty
+
+
 class _ForwardPlanner(ActiveInferenceAgent):
-    """Plans, for each run, from that run's belief with that run's model, as dense arrays: the dense engine holds
-    them as they are, so it is the automatic choice."""
+    """Plans, for each run, from that run's belief with that run's model, as dense arrays (:func:`run_models`):
+    the dense engine holds them as they are, so it is the automatic choice."""
 
     auto_engine = Engine.DENSE
-
-    def _models(self, rows: np.ndarray):
-        identity = isinstance(self.prior.A, FullyObserved)
-        for i, n in enumerate(rows):
-            A, B = self.engine.dense_model(int(n))
-            yield i, n, (None if identity else A), B
 
 
 class CAIFAgent(_ForwardPlanner):
@@ -137,8 +154,10 @@ class CAIFAgent(_ForwardPlanner):
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
         cfg = self.config
         p = np.empty((rows.size, self.num_actions))
-        for i, n, A, B in self._models(rows):
-            policies, G = enumerate_policies(A, B, self.log_C[n], self.qs[n], cfg.horizon, ambiguity=cfg.ambiguity)
+        for i, n, A, B, novelty in run_models(self, rows):
+            policies, G = enumerate_policies(
+                A, B, self.log_C[n], self.qs[n], cfg.horizon, ambiguity=cfg.ambiguity, novelty=novelty
+            )
             marginal = first_action_marginal(policies, policy_posterior(G, gamma=cfg.gamma), self.num_actions)
             p[i] = softmax(self.log_E + cfg.alpha * log_stable(marginal))
         return p
@@ -166,6 +185,7 @@ class SIAgent(_ForwardPlanner):
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
         efe = np.empty((rows.size, self.num_actions))
-        for i, n, A, B in self._models(rows):
-            efe[i] = search(A, B, self.log_C[n], self.qs[n], self.config.horizon, self._settings).G_root
+        T = self.config.horizon
+        for i, n, A, B, novelty in run_models(self, rows):
+            efe[i] = search(A, B, self.log_C[n], self.qs[n], T, self._settings, novelty=novelty).G_root
         return self._softmax_actions(efe)

@@ -22,7 +22,7 @@ import dataclasses
 from collections.abc import Sequence
 
 from .. import checks
-from ..agents import AGENTS, AIFT1Agent, CAIFAgent, DPEFEAgent, SIAgent
+from ..agents import AGENTS, AIFT1Agent, CAIFAgent, DPEFEAgent, SIAgent, SIDPEFEAgent
 from ..agents.active_inference import ActiveInferenceAgent
 from ..agents.protocol import Agent
 from ..checks import Choice
@@ -58,7 +58,7 @@ REFERENCE_E = {"maze-11x11": 12000.0, "maze-21x21": 30000.0, "maze-31x31": 80000
 _REFERENCE_E_GOAL_CHANGE = {"maze-21x21": 40000.0, "maze-31x31": 40000.0}
 
 #: Agents that plan over a horizon (``horizon=``, ``dpefe run --horizon``).
-PLANNING_AGENTS = tuple(cls.name for cls in (DPEFEAgent, CAIFAgent, SIAgent))
+PLANNING_AGENTS = tuple(cls.name for cls in (DPEFEAgent, CAIFAgent, SIAgent, SIDPEFEAgent))
 
 
 def paper_prior(task: GridTask, *, epsilon: float = FLAT_PRIOR) -> GenerativeModel:

@@ -1,5 +1,5 @@
 """Agent steps on sparse models (compiled): belief prediction, the observation update, count updates, the one-step
-expected free energy and the expected free energy of a plan under a belief.
+expected free energy (with the novelty of a learned ``B``) and the expected free energy of a plan under a belief.
 
 The dense versions are :mod:`dpefe._src.inference`, :mod:`dpefe._src.learning` and :mod:`dpefe._src.efe`; the
 tests check that both give the same numbers.
@@ -28,11 +28,14 @@ background adds to the column's background count, its listed states to their slo
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
 from ..maths import LOG_FLOOR
 from .efe import preference_sums, state_efe
+from .novelty import digamma, entry_weight
 
 __all__ = ["observe", "reset", "one_step_efe", "plan_efe", "table_change"]
 
@@ -253,21 +256,23 @@ def _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
 
 
 @njit(cache=True, parallel=True)
-def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, threads, out):  # pragma: no cover
-    """``out[i, u] = risk + ambiguity`` of ``B[:, :, u] @ qs[rows[i]]`` (AIF, T = 1; eq. 16 at T = 1).
+def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, novelty, threads, out):  # noqa: E501  # pragma: no cover
+    """``out[i, u] = risk + ambiguity - novelty * novelty_B`` of ``B[:, :, u] @ qs[rows[i]]`` (AIF, T = 1; eq. 16
+    at T = 1).
 
     ``lc [N, O]`` log-preferences of every run (constants per run shift every action alike); ``a_csc`` as in
-    :func:`dpefe._src.kernels.plan.immediate_efe`; ``h = H(A)`` ``[S]``. The rows are split into ``threads``
-    chunks, computed in parallel.
+    :func:`dpefe._src.kernels.plan.immediate_efe`; ``h = H(A)`` ``[S]``; ``novelty`` the weight of the novelty
+    of ``B`` (:func:`_transition_novelty`; ``model`` then holds Dirichlet counts), 0 for none. The rows are
+    split into ``threads`` chunks, computed in parallel.
     """
     chunks = max(1, min(rows.size, threads))
     for c in prange(chunks):
         _one_step_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, belief, model, lc, a_kind, a_csc,
-                       h, with_ambiguity, out)  # fmt: skip
+                       h, with_ambiguity, novelty, out)  # fmt: skip
 
 
 @njit(cache=True)
-def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambiguity, out):  # pragma: no cover
+def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambiguity, novelty, out):  # noqa: E501  # pragma: no cover
     qs, supp, nsupp, bg = belief
     S = qs.shape[1]
     U = model[0].shape[2]
@@ -278,6 +283,7 @@ def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambig
     mark = np.zeros(S, dtype=np.int8)
     touched = np.zeros(S, dtype=np.int64)
     vals = np.zeros(S)
+    acc_w = np.zeros(S)
     q = np.zeros(O)
     omark = np.zeros(O, dtype=np.int8)
     otouched = np.zeros(O, dtype=np.int64)
@@ -287,7 +293,11 @@ def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambig
         lci = lc[n]
         sums = preference_sums(lci, rsum, a_kind)
         for u in range(U):
-            bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, 0 if shared else n, acc, mark, touched)
+            r = 0 if shared else n
+            bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, r, acc, mark, touched)
+            gain = 0.0
+            if novelty > 0.0:
+                gain = _transition_novelty(n, u, qs, supp, nsupp, bg, model, r, bgp, nt, acc, touched, acc_w)
             for j in range(nt):
                 t = touched[j]
                 vals[j] = acc[t]
@@ -296,7 +306,38 @@ def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambig
             g = state_efe(
                 bgp, touched, vals, nt, 1.0, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, omark, otouched
             )
-            out[i, u] = g
+            out[i, u] = g - novelty * gain
+
+
+@njit(cache=True, inline="always")
+def _transition_novelty(n, u, qs, supp, nsupp, bg, counts, r, bgp, nt, acc, touched, acc_w):  # pragma: no cover
+    """``novelty_B = p . (W(b)[:, :, u] @ q)`` of run ``n``'s belief ``q`` under action ``u``, with its prediction
+    ``p = B[:, :, u] @ q = bgp + acc`` at ``touched[:nt]`` (from :func:`_predict` on the table of ``counts``).
+
+    ``W(b)[:, :, u] @ q`` is, like ``p``, a background ``bgw`` plus entries ``acc_w`` at the same states (the
+    slots of the belief's columns), so the product costs ``O(support * slots)``; ``acc_w`` (``[S]``, zero) is
+    scratch, left zero. ``W`` as in :mod:`dpefe._src.kernels.novelty`.
+    """
+    base, total, fill, idx, val = counts
+    S = qs.shape[1]
+    dense = bg[n] > 0.0
+    bgw = 0.0
+    for i in range(S if dense else nsupp[n]):
+        s = i if dense else supp[n, i]
+        w = qs[n, s]
+        b0 = base[r, s, u]
+        log_t = math.log(total[r, s, u])
+        psi_t = digamma(total[r, s, u] + 1.0)
+        w_base = entry_weight(b0, log_t, psi_t)
+        bgw += w * w_base
+        for j in range(fill[r, s, u]):
+            acc_w[idx[r, s, u, j]] += w * (entry_weight(b0 + val[r, s, u, j], log_t, psi_t) - w_base)
+    gain = S * bgp * bgw
+    for i in range(nt):
+        t = touched[i]
+        gain += (bgp + acc[t]) * acc_w[t] + bgw * acc[t]
+        acc_w[t] = 0.0
+    return gain
 
 
 @njit(cache=True)

@@ -14,20 +14,23 @@ import numpy as np
 from numba import njit, prange
 
 from .efe import preference_sums, state_efe
+from .novelty import column_novelty
 
 __all__ = ["immediate_efe", "backward_induction"]
 
 
 @njit(cache=True, parallel=True)
-def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pragma: no cover - compiled
-    """``out[i, u, s] = risk + ambiguity`` of ``B[:, s, u]`` of table row ``rows[i]`` (``G[T-1]``); the plans run
-    in parallel.
+def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, out):  # pragma: no cover - compiled
+    """``out[i, u, s] = risk + ambiguity - novelty * novelty_B`` of ``B[:, s, u]`` of table row ``rows[i]``
+    (``G[T-1]``); the plans run in parallel.
 
     Args:
         table: ``(base, total, fill, idx, val)`` arrays of the table.
         lc: ``[k, O]`` log-preferences of each plan.
         a_kind: 0 for ``A = I``, 1 for a known ``A`` given as ``a_csc`` (:func:`~dpefe._src.kernels.efe.risk_csc`).
         h: ``[S]`` entropy of each column of ``A`` (zeros for ``A = I``).
+        novelty: the weight of the novelty of each column (:func:`~dpefe._src.kernels.novelty.column_novelty`;
+            the table then holds Dirichlet counts), 0 for none.
     """
     base, total, fill, idx, val = table
     S, U = base.shape[1], base.shape[2]
@@ -50,6 +53,8 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, out):  # pr
                     x0, ids, vs, fill[r, s, u], inv, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, mark,
                     touched,
                 )  # fmt: skip
+                if novelty > 0.0:
+                    g -= novelty * column_novelty(base[r, s, u], total[r, s, u], fill[r, s, u], vs, S)
                 out[i, u, s] = g
 
 

@@ -3,8 +3,11 @@
 A policy is a sequence of ``T`` actions ``pi = (pi_1, ..., pi_T)``. With ``Q(s_1 | pi) = B[:, :, pi_1] @ qs``,
 ``Q(s_{t+1} | pi) = B[:, :, pi_{t+1}] @ Q(s_t | pi)`` and ``Q(o_t | pi) = A @ Q(s_t | pi)``::
 
-    G(pi) = sum_{t=1..T} KL[Q(o_t | pi) || C]  +  E_{Q(s_t | pi)} H[A[:, s_t]]
+    G(pi) = sum_{t=1..T} KL[Q(o_t | pi) || C]  +  E_{Q(s_t | pi)} H[A[:, s_t]]  (- eta novelty_t, when learning)
     Q(pi) = softmax(-gamma * G(pi) + log prior(pi))
+
+With a learned ``A`` or ``B`` and a novelty weight ``eta > 0``, each step also loses ``eta`` times the information
+gain about their parameters, ``novelty_A + novelty_B`` of the step's prediction (:mod:`dpefe._src.efe`).
 
 All ``U**T`` policies are evaluated together, level by level over the policy tree: the beliefs of every prefix
 of length ``t`` form one ``[U**t, S]`` array, so the cost is ``O(S^2 U^T)`` arithmetic in ``T`` vectorised
@@ -21,11 +24,11 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import checks
-from ..efe import state_efe
+from ..efe import PredictionNovelty, state_efe
 from ..errors import IntractableError, ModelError
 from ..maths import entropy, softmax
 from ..model import FullyObserved, GenerativeModel
-from .inputs import model_and_args, preferences
+from .inputs import column_totals, learns, model_and_args, novelty_scale, preferences
 from .memory import format_bytes
 from .memory import memory_limit as resolve_memory_limit
 
@@ -37,6 +40,8 @@ __all__ = [
     "enumeration_bytes",
     "check_enumeration_fits",
     "dense_model",
+    "prediction_novelty",
+    "forward_step",
     "check_belief",
 ]
 
@@ -100,6 +105,23 @@ def dense_model(model: GenerativeModel, planner: str) -> tuple[np.ndarray | None
     return A, model.dense_B()
 
 
+def prediction_novelty(
+    model: GenerativeModel, A: np.ndarray | None, B: np.ndarray, novelty: object, planner: str
+) -> PredictionNovelty | None:
+    """The novelty of the forward planners for ``model`` with dense means ``A``, ``B`` (from :func:`dense_model`)
+    and the weight ``novelty`` (checked); None when it is 0."""
+    eta = novelty_scale(novelty, learned=learns(model), owner=planner)
+    return PredictionNovelty.of(eta, A, column_totals(model.A), B, column_totals(model.B))
+
+
+def forward_step(B: np.ndarray) -> np.ndarray:
+    """``B [S, S, U]`` as ``step [S, U * S]``, ``step[s, u * S + s'] = B[s', s, u]``: one product
+    ``beliefs [M, S] @ step`` moves every belief through every action, row ``m * U + u`` of the result (reshaped
+    to ``[M * U, S]``) for belief ``m`` and action ``u``."""
+    S, U = B.shape[1], B.shape[2]
+    return np.ascontiguousarray(B.transpose(1, 2, 0).reshape(S, U * S))
+
+
 def check_belief(qs: object, num_states: int) -> np.ndarray:
     """A belief ``qs [S]``: a distribution over the model's states."""
     qs_ = checks.distribution("qs", qs, ndim=1)
@@ -119,6 +141,7 @@ def caif_efe(
     memory_limit: float | None = None,
     force: bool = False,
     log_C: object = None,
+    novelty: float = 0.0,
 ) -> PolicyEFE:
     """Expected free energy of every policy of ``horizon`` actions (eq. 16).
 
@@ -135,13 +158,16 @@ def caif_efe(
         memory_limit: bytes the enumeration may use; default half of the memory available now.
         force: enumerate even when the estimate exceeds ``memory_limit``.
         log_C: instead of ``C``, its logarithm ``[O]``.
+        novelty: the weight ``eta >= 0`` of the novelty of a learned ``A`` or ``B`` (a :class:`~dpefe.Dirichlet`),
+            subtracted at every step (module docstring); 0 (default) leaves it out.
 
     Returns:
         A :class:`PolicyEFE` ``(policies [U**T, T], G [U**T])``.
 
     Raises:
         ModelError: for arrays of the wrong shape, with NaN/inf or negative entries, or not normalised.
-        ConfigError: for a horizon below 1 or a bad ``memory_limit``.
+        ConfigError: for a horizon below 1, a bad ``memory_limit``, or a bad ``novelty`` (negative, or positive for
+            a model that learns neither ``A`` nor ``B``).
         IntractableError: (field ``horizon``) when the enumeration would need more than ``memory_limit``.
     """
     model, args = model_and_args(A, (B, C), {"qs": qs, "horizon": horizon}, planner="caif_efe", log_C=log_C)
@@ -149,27 +175,38 @@ def caif_efe(
     A_, B_ = dense_model(model, "caif_efe")
     qs_ = check_belief(args["qs"], model.num_states)
     log_c = preferences(model, "caif_efe")
+    nov = prediction_novelty(model, A_, B_, novelty, "caif_efe")
     check_enumeration_fits(
         model.num_states, model.num_obs, model.num_actions, T, memory_limit=memory_limit, force=force
     )
-    return enumerate_policies(A_, B_, log_c, qs_, T, ambiguity=checks.flag("ambiguity", ambiguity))
+    return enumerate_policies(A_, B_, log_c, qs_, T, ambiguity=checks.flag("ambiguity", ambiguity), novelty=nov)
 
 
 def enumerate_policies(
-    A: np.ndarray | None, B: np.ndarray, log_c: np.ndarray, qs: np.ndarray, T: int, *, ambiguity: bool
+    A: np.ndarray | None,
+    B: np.ndarray,
+    log_c: np.ndarray,
+    qs: np.ndarray,
+    T: int,
+    *,
+    ambiguity: bool,
+    novelty: PredictionNovelty | None = None,
 ) -> PolicyEFE:
-    """:func:`caif_efe` on checked arrays: ``A [O, S]`` (None for ``A = I``), ``B [S, S, U]``, ``log_c [O]``."""
+    """:func:`caif_efe` on checked arrays: ``A [O, S]`` (None for ``A = I``), ``B [S, S, U]``, ``log_c [O]``;
+    ``novelty`` from :func:`prediction_novelty` (None: none)."""
     S, U = B.shape[1], B.shape[2]
-    # step[s, u * S + s'] = B[s', s, u]: one matmul moves every prefix belief through every action, and the
-    # row of the result for prefix p and action u is p * U + u (lexicographic order, first action most
-    # significant).
-    step = np.ascontiguousarray(B.transpose(1, 2, 0).reshape(S, U * S))
+    # One matmul moves every prefix belief through every action; the row of the result for prefix p and action u
+    # is p * U + u (lexicographic order, first action most significant).
+    step = forward_step(B)
     h_a = None if not ambiguity or A is None else entropy(A, axis=0)
     beliefs = qs[None, :]  # [U**t, S]
     G = np.zeros(1)
     for _ in range(T):
-        beliefs = (beliefs @ step).reshape(-1, S)
-        G = np.repeat(G, U) + state_efe(beliefs, A, log_c, h_A=h_a)  # risk + ambiguity of Q(s_t | pi)
+        prefixes, beliefs = beliefs, (beliefs @ step).reshape(-1, S)
+        g = state_efe(beliefs, A, log_c, h_A=h_a)  # risk + ambiguity of Q(s_t | pi)
+        if novelty is not None:
+            g = g - novelty(prefixes, beliefs)
+        G = np.repeat(G, U) + g
     policies = np.ascontiguousarray(np.indices((U,) * T, dtype=np.intp).reshape(T, -1).T)
     return PolicyEFE(policies, G)
 

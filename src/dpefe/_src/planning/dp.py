@@ -8,7 +8,10 @@ With ``risk[u, s] = KL(A @ B[:, s, u] || C)`` and ``amb[u, s] = sum_s' B[s', s, 
     G[k, u, s]   = risk[u, s] + amb[u, s]
                    + sum_s' B[s', s, u] * sum_u' Q_{k+1}(u' | s') * G[k+1, u', s']    (eq. 32)
 
-``G[0]`` is the first decision of a horizon-``T`` plan and ``G[T-1]`` the last.
+``G[0]`` is the first decision of a horizon-``T`` plan and ``G[T-1]`` the last. With a learned ``A`` or ``B`` and
+a novelty weight ``eta > 0``, the immediate term of every column is ``risk + amb - eta * novelty[u, s]``, the
+information gain about their parameters from the step ``s -> B[:, s, u]`` (:mod:`dpefe._src.efe`); the recursion
+is unchanged.
 
 A plan is prepared (the transition operator and the immediate term ``G[T-1]``), then solved by the recursion.
 Two operators give ``v -> sum_s' B[s', s, u] v[s']``:
@@ -30,11 +33,19 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import checks
-from ..efe import column_efe
+from ..efe import column_efe, column_novelty, novelty_weights
 from ..errors import ConfigError, ModelError
 from ..model import Dirichlet, GenerativeModel
 from ..tables import ColumnTable
-from .inputs import SharedLikelihood, model_and_args, preferences, shared_likelihood
+from .inputs import (
+    SharedLikelihood,
+    column_totals,
+    learns,
+    model_and_args,
+    novelty_scale,
+    preferences,
+    shared_likelihood,
+)
 
 __all__ = ["dp_efe", "efe_at_belief", "TablePlanner", "backward_recursion", "SPARSE_SHARE", "SPARSE_MIN_STATES"]
 
@@ -56,6 +67,7 @@ def dp_efe(
     ambiguity: bool = True,
     log_C: object = None,
     exploit_structure: bool = True,
+    novelty: float = 0.0,
 ) -> np.ndarray:
     """Expected free energy of every action in every state, for every decision of a horizon-``T`` plan.
 
@@ -73,61 +85,107 @@ def dp_efe(
         log_C: instead of ``C``, its logarithm ``[..., O]`` (e.g. pymdp's unnormalised log-preferences).
         exploit_structure: plan a dense ``B`` whose residual is sparse as a table (default); False multiplies
             densely. Both give the same ``G`` up to rounding.
+        novelty: the weight ``eta >= 0`` of the novelty of a learned ``A`` or ``B`` (a :class:`~dpefe.Dirichlet`):
+            each column's immediate term loses ``eta * (novelty_A + novelty_B)`` (module docstring); 0 (default)
+            leaves it out. A known part has no novelty.
 
     Returns:
         ``G`` of shape ``[..., T, U, S]``; ``G[..., 0, :, :]`` is the first decision.
 
     Raises:
         ModelError: for arrays of the wrong shape, with NaN/inf or negative entries, or not normalised.
-        ConfigError: for a horizon below 1 or a negative ``gamma``.
+        ConfigError: for a horizon below 1, a negative ``gamma`` or ``novelty``, or a positive ``novelty`` for a
+            model that learns neither ``A`` nor ``B``.
     """
     model, args = model_and_args(A, (B, C), {"horizon": horizon}, planner="dp_efe", log_C=log_C)
     T = checks.horizon(args["horizon"])
     gamma = checks.precision("gamma", gamma)
     log_c = preferences(model, "dp_efe")
     ambiguity = checks.flag("ambiguity", ambiguity)
+    novelty = novelty_scale(novelty, learned=learns(model), owner="dp_efe")
     batch = np.broadcast_shapes(model.batch_shape, log_c.shape[:-1])
     R = int(np.prod(batch, dtype=np.int64))
     G = np.empty((R, T, model.num_actions, model.num_states))
     lc = np.ascontiguousarray(np.broadcast_to(log_c, batch + log_c.shape[-1:]).reshape(R, -1))
     for rows, plan in _plans(model, batch, exploit_structure):
-        plan(rows, lc[rows], T, gamma, ambiguity, G)
+        plan(rows, lc[rows], T, gamma, ambiguity, G, novelty=novelty)
     return G.reshape(batch + G.shape[1:])
 
 
-Plan = Callable[[np.ndarray, np.ndarray, int, float, bool, np.ndarray], None]
+#: ``plan(rows, log_C, T, gamma, ambiguity, G, *, novelty)`` writes the plans of runs ``rows`` to ``G[rows]``.
+Plan = Callable[..., None]
 
 
 def _plans(model: GenerativeModel, batch: tuple[int, ...], exploit_structure: bool) -> list[tuple[np.ndarray, Plan]]:
-    """Prepare the operator of every run: ``[(rows, plan)]``, ``plan(rows, log_C, T, gamma, ambiguity, G)``."""
+    """Prepare the operator of every run: ``[(rows, plan)]`` (see :data:`Plan`)."""
     R = int(np.prod(batch, dtype=np.int64))
+    everyone = np.arange(R)
     likelihood = shared_likelihood(model.A, model.num_states)
     B = model.B
-    if isinstance(B, Dirichlet):
-        B = B.table if B.sparse else B.mean()
-    if isinstance(B, ColumnTable) and likelihood is not None:
-        return [(np.arange(R), TablePlanner(B, likelihood).plan)]
-    dense_B = model.dense_B() if isinstance(B, ColumnTable) else B
-    own_B = dense_B[None] if dense_B.ndim == 3 else _flatten_runs(dense_B, batch, 3)  # [1 or R, S, S, U]
-    A = None if likelihood is not None and likelihood.kind == 0 else model.dense_A()
-    if A is not None and A.ndim > 2:
-        A = _flatten_runs(A, batch, 2)
-    dense = _DensePlanner(A, np.broadcast_to(own_B, (R, *own_B.shape[1:])))
+    if likelihood is not None and isinstance(B, Dirichlet) and B.sparse:
+        return [(everyone, TablePlanner(B.table, likelihood, dirichlet=True).plan)]
+    if likelihood is not None and isinstance(B, ColumnTable):
+        return [(everyone, TablePlanner(B, likelihood).plan)]
+    own_B, b_total = _own_transitions(model, batch)  # [1 or R, S, S, U], [1 or R, S, U] or None
+    A, a_total = _own_likelihood(model, likelihood, batch)
+    per_run = (R, *own_B.shape[1:])
+    dense = _DensePlanner(
+        A,
+        np.broadcast_to(own_B, per_run),
+        a_total=a_total,
+        b_total=None if b_total is None else np.broadcast_to(b_total, (R, *b_total.shape[1:])),
+    )
     if not exploit_structure or likelihood is None or model.num_states < SPARSE_MIN_STATES:
-        return [(np.arange(R), dense.plan)]
+        return [(everyone, dense.plan)]
     structured = _residual_share(own_B) <= SPARSE_SHARE  # [R] or [1] for a B shared by every run
     if own_B.shape[0] == 1:
         if not structured[0]:
-            return [(np.arange(R), dense.plan)]
-        return [(np.arange(R), TablePlanner(ColumnTable.from_dense(own_B, background=True), likelihood).plan)]
+            return [(everyone, dense.plan)]
+        return [(everyone, _structured_planner(own_B, b_total, likelihood).plan)]
     plans = []
     if structured.any():
         rows = np.flatnonzero(structured)
-        table = ColumnTable.from_dense(own_B[rows], background=True)
-        plans.append((rows, _with_table_rows(TablePlanner(table, likelihood), rows)))
+        planner = _structured_planner(own_B[rows], None if b_total is None else b_total[rows], likelihood)
+        plans.append((rows, _with_table_rows(planner, rows)))
     if not structured.all():
         plans.append((np.flatnonzero(~structured), dense.plan))
     return plans
+
+
+def _own_transitions(model: GenerativeModel, batch: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray | None]:
+    """``B`` as dense means ``[1 or R, S, S, U]`` (1 for a ``B`` shared by every run) and, for a learned ``B``,
+    the column totals of its counts ``[1 or R, S, U]`` (else None)."""
+    B = model.dense_B()
+    own_B = B[None] if B.ndim == 3 else _flatten_runs(B, batch, 3)
+    total = column_totals(model.B)
+    if total is not None:
+        total = total[None] if total.ndim == 2 else _flatten_runs(total, batch, 2)
+    return own_B, total
+
+
+def _own_likelihood(model: GenerativeModel, likelihood: SharedLikelihood | None, batch: tuple[int, ...]):
+    """``A`` for the dense products, ``[O, S]`` or ``[R, O, S]`` (None for ``A = I``), and for a learned ``A`` the
+    column totals of its counts, ``[S]`` or ``[R, S]`` (else None)."""
+    if likelihood is not None and likelihood.kind == 0:
+        return None, None
+    A, total = model.dense_A(), column_totals(model.A)
+    if A.ndim > 2:
+        A = _flatten_runs(A, batch, 2)
+    if total is not None and total.ndim > 1:
+        total = _flatten_runs(total, batch, 1)
+    return A, total
+
+
+def _structured_planner(B: np.ndarray, b_total: np.ndarray | None, likelihood: SharedLikelihood) -> TablePlanner:
+    """A table planner of dense means ``B [R, S, S, U]`` (each column's minimum as its background), holding the
+    counts ``B * b_total`` when ``b_total [R, S, U]`` is given (a learned ``B``, so that it has a novelty)."""
+    table = ColumnTable.from_dense(B, background=True)
+    if b_total is None:
+        return TablePlanner(table, likelihood)
+    table.base = table.base * b_total
+    table.val = table.val * b_total[..., None]
+    table.total = np.array(b_total, dtype=float)
+    return TablePlanner(table, likelihood, dirichlet=True)
 
 
 def _flatten_runs(x: np.ndarray, batch: tuple[int, ...], ndim: int) -> np.ndarray:
@@ -146,23 +204,25 @@ def _with_table_rows(planner: TablePlanner, rows: np.ndarray) -> Plan:
     position = np.empty(rows.max() + 1, dtype=np.int64)
     position[rows] = np.arange(rows.size)
 
-    def plan(rows_, log_c, T, gamma, ambiguity, G):
-        planner.plan(rows_, log_c, T, gamma, ambiguity, G, table_rows=position[rows_])
+    def plan(rows_, log_c, T, gamma, ambiguity, G, *, novelty=0.0):
+        planner.plan(rows_, log_c, T, gamma, ambiguity, G, novelty=novelty, table_rows=position[rows_])
 
     return plan
 
 
 class TablePlanner:
     """DPEFE on a column table of transitions (:mod:`dpefe._src.kernels.plan`), with a likelihood shared by every
-    run. An agent keeps one and plans its stale runs with it, in place."""
+    run. An agent keeps one and plans its stale runs with it, in place. ``dirichlet``: the table holds the
+    Dirichlet counts of a learned ``B`` (whose novelty a plan may take), not a known ``B``."""
 
-    def __init__(self, table: ColumnTable, likelihood: SharedLikelihood) -> None:
+    def __init__(self, table: ColumnTable, likelihood: SharedLikelihood, *, dirichlet: bool = False) -> None:
         if len(table.cols) != 2:
             raise ModelError("B", f"a transition table has columns (S, U), got {table.cols}")
         from ..kernels.plan import backward_induction, immediate_efe
 
         self.table = table
         self.likelihood = likelihood
+        self.dirichlet = dirichlet
         self._immediate = immediate_efe
         self._backward = backward_induction
 
@@ -175,10 +235,12 @@ class TablePlanner:
         ambiguity: bool,
         G: np.ndarray,
         *,
+        novelty: float = 0.0,
         table_rows: np.ndarray | None = None,
     ) -> None:
         """Write the plans of runs ``rows`` (``log_c [k, O]``) to ``G[rows]`` ``[., T, U, S]``.
 
+        ``novelty`` weighs the novelty of a learned ``B`` (ignored for a known one, which has none);
         ``table_rows`` names each run's matrix in the table (default: ``rows``, or 0 for a shared table).
         """
         t, lik = self.table, self.likelihood
@@ -188,18 +250,23 @@ class TablePlanner:
         table_rows = np.ascontiguousarray(table_rows, dtype=np.int64)
         immediate = np.empty((rows.size, *t.cols[::-1]))
         lc = np.ascontiguousarray(log_c, dtype=float)
-        self._immediate(arrays, table_rows, lc, lik.kind, lik.csc, lik.h, bool(ambiguity), immediate)
+        eta = float(novelty) if self.dirichlet else 0.0
+        self._immediate(arrays, table_rows, lc, lik.kind, lik.csc, lik.h, bool(ambiguity), eta, immediate)
         self._backward(arrays, table_rows, immediate, int(T), float(gamma), G, np.asarray(rows, dtype=np.int64))
 
 
 class _DensePlanner:
-    """DPEFE by dense products: ``A [O, S]`` (None for ``A = I``) or ``[R, O, S]``, ``B [R, S, S, U]``."""
+    """DPEFE by dense products: ``A [O, S]`` (None for ``A = I``) or ``[R, O, S]``, ``B [R, S, S, U]``; for a learned
+    part, the column totals of the counts whose mean it is (for its novelty): ``a_total [S]`` or ``[R, S]``,
+    ``b_total [R, S, U]``."""
 
-    def __init__(self, A: np.ndarray | None, B: np.ndarray) -> None:
+    def __init__(self, A: np.ndarray | None, B: np.ndarray, *, a_total=None, b_total=None) -> None:
         self.A = A
         self.B = B
+        self.a_total = a_total
+        self.b_total = b_total
 
-    def plan(self, rows, log_c, T, gamma, ambiguity, G) -> None:
+    def plan(self, rows, log_c, T, gamma, ambiguity, G, *, novelty=0.0) -> None:
         S, U = self.B.shape[-2:]
         chunk = max(1, _CHUNK_BYTES // (8 * S * S * U))  # runs planned together: bounded temporaries
         for i in range(0, rows.size, chunk):
@@ -213,7 +280,19 @@ class _DensePlanner:
                 return (step @ v[:, None, :, None])[..., 0]
 
             immediate = column_efe(A, B, log_c[i : i + chunk], ambiguity=ambiguity)
+            if novelty > 0:
+                immediate = immediate - novelty * self._novelty(run, A, B)
             G[part] = backward_recursion(expected_next, immediate, T, gamma)
+
+    def _novelty(self, run, A: np.ndarray | None, B: np.ndarray) -> np.ndarray:
+        """The novelty of every column of the runs ``run`` (``A``, ``B`` their means): ``[k, U, S]``."""
+        W_a = W_b = None
+        if self.a_total is not None:
+            a_total = self.a_total if self.a_total.ndim == 1 else self.a_total[run]
+            W_a = novelty_weights(A, a_total[..., None, :])
+        if self.b_total is not None:
+            W_b = novelty_weights(B, self.b_total[run][..., None, :, :])
+        return column_novelty(A, W_a, B, W_b)
 
 
 def _as_slice(rows: np.ndarray) -> np.ndarray | slice:

@@ -8,11 +8,20 @@ from typing import NamedTuple
 import numpy as np
 import scipy.sparse as sp
 
+from .. import checks
 from ..errors import ConfigError, ModelError
 from ..maths import entropy
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 
-__all__ = ["model_and_args", "SharedLikelihood", "shared_likelihood", "preferences"]
+__all__ = [
+    "model_and_args",
+    "SharedLikelihood",
+    "shared_likelihood",
+    "preferences",
+    "novelty_scale",
+    "learns",
+    "column_totals",
+]
 
 
 def model_and_args(
@@ -98,3 +107,31 @@ def preferences(model: GenerativeModel, planner: str) -> np.ndarray:
     if model.log_C is None:
         raise ModelError("C", f"{planner} needs a preference: give C (a distribution) or log_C")
     return model.log_C
+
+
+def learns(model: GenerativeModel) -> bool:
+    """Whether ``A`` or ``B`` of ``model`` is learned (a :class:`~dpefe.Dirichlet`), so that it has a novelty."""
+    return isinstance(model.A, Dirichlet) or isinstance(model.B, Dirichlet)
+
+
+def novelty_scale(value: object, *, learned: bool, owner: str) -> float:
+    """The weight ``eta >= 0`` of the novelty (the information gain about the Dirichlet parameters of ``A`` and
+    ``B``); a positive one needs a model whose ``A`` or ``B`` is ``learned``."""
+    eta = checks.positive("novelty", value, allow_zero=True)
+    if eta > 0 and not learned:
+        raise ConfigError(
+            "novelty",
+            f"{owner}: novelty is the information gain about a learned A or B (a Dirichlet), and this model knows "
+            "both; give a Dirichlet A or B, or novelty=0",
+        )
+    return eta
+
+
+def column_totals(part: object) -> np.ndarray | None:
+    """The column totals ``a0`` of a learned part, ``[..., S]`` for ``A`` and ``[..., S, U]`` for ``B``; None for a
+    known part."""
+    if not isinstance(part, Dirichlet):
+        return None
+    if part.table is not None:
+        return part.table.total if part.batch_shape else part.table.total[0]
+    return part.counts.sum(axis=-len(part.shape))

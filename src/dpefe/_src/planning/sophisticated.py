@@ -5,6 +5,7 @@ At a node with belief ``q`` and ``d`` decisions left, for every action ``u``::
 
     q'[u]          = B[:, :, u] @ q                   Q(o | u) = A @ q'[u]
     immediate[u]   = KL(Q(o | u) || C) + q'[u] @ H(A)                     (risk + ambiguity)
+                     - eta (novelty_A + novelty_B)                        (a learned A or B, :mod:`dpefe._src.efe`)
     G[u]           = immediate[u]                                         (d = 1)
     G[u]           = immediate[u] + sum_o Q(o | u) V(posterior(q'[u], o)) (d > 1)
     posterior(q', o) = softmax(log q' + log A[o, :])                      (perception rule, floored logs)
@@ -34,10 +35,10 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import checks
-from ..efe import risk
+from ..efe import PredictionNovelty, risk
 from ..errors import IntractableError
 from ..maths import LOG_FLOOR, entropy, log_stable, softmax
-from .classical import check_belief, dense_model
+from .classical import check_belief, dense_model, forward_step, prediction_novelty
 from .inputs import model_and_args, preferences
 from .memory import format_bytes
 from .memory import memory_limit as resolve_memory_limit
@@ -102,6 +103,7 @@ def si_search(
     memory_limit: float | None = None,
     force: bool = False,
     log_C: object = None,
+    novelty: float = 0.0,
 ) -> SearchTree:
     """Sophisticated inference: the tree search of eqs. 25-26 and the size of the tree it grew.
 
@@ -122,13 +124,16 @@ def si_search(
         memory_limit: bytes the tree may use; default half of the memory available now.
         force: build the tree even when a level exceeds ``memory_limit``.
         log_C: instead of ``C``, its logarithm ``[O]``.
+        novelty: the weight ``eta >= 0`` of the novelty of a learned ``A`` or ``B`` (a :class:`~dpefe.Dirichlet`)
+            in every node's immediate term (module docstring); 0 (default) leaves it out.
 
     Returns:
         A :class:`SearchTree`; its ``G_root`` ``[U]`` is finite for every action (root actions are never pruned).
 
     Raises:
         ModelError: for arrays of the wrong shape, with NaN/inf or negative entries, or not normalised.
-        ConfigError: for a horizon below 1, a negative ``gamma``, a threshold outside ``[0, 1)``.
+        ConfigError: for a horizon below 1, a negative ``gamma``, a threshold outside ``[0, 1)``, or a bad
+            ``novelty`` (negative, or positive for a model that learns neither ``A`` nor ``B``).
         IntractableError: (field ``horizon``) when the tree would need more than ``memory_limit``.
     """
     model, args = model_and_args(A, (B, C), {"qs": qs, "horizon": horizon}, planner="si_efe", log_C=log_C)
@@ -138,7 +143,8 @@ def si_search(
         gamma, ambiguity, prune, action_threshold, observation_threshold, memory_limit, force
     ).checked()
     qs_ = check_belief(args["qs"], model.num_states)
-    return search(A_, B_, preferences(model, "si_efe"), qs_, T, settings)
+    nov = prediction_novelty(model, A_, B_, novelty, "si_efe")
+    return search(A_, B_, preferences(model, "si_efe"), qs_, T, settings, novelty=nov)
 
 
 def si_efe(*args, **kwargs) -> np.ndarray:
@@ -151,20 +157,21 @@ si_efe.__signature__ = inspect.signature(si_search).replace(return_annotation=np
 
 
 class _Forward(NamedTuple):
-    """One model as the search reads it: ``step [S, U * S]`` (``step[s, u * S + s'] = B[s', s, u]``), ``A``
-    (None for ``A = I``) with its logarithm and column entropies (None without ambiguity)."""
+    """One model as the search reads it: ``step [S, U * S]`` (:func:`~dpefe._src.planning.classical.forward_step`),
+    ``A`` (None for ``A = I``) with its logarithm and column entropies (None without ambiguity), and the novelty
+    (None without)."""
 
     step: np.ndarray
     A: np.ndarray | None
     log_A: np.ndarray
     h_A: np.ndarray | None
+    novelty: PredictionNovelty | None
 
     @classmethod
-    def of(cls, A: np.ndarray | None, B: np.ndarray, ambiguity: bool) -> _Forward:
-        S, U = B.shape[1], B.shape[2]
-        A_ = np.eye(S) if A is None else A
+    def of(cls, A: np.ndarray | None, B: np.ndarray, ambiguity: bool, novelty: PredictionNovelty | None) -> _Forward:
+        A_ = np.eye(B.shape[1]) if A is None else A
         h = entropy(A_, axis=0) if ambiguity and A is not None else None
-        return cls(np.ascontiguousarray(B.transpose(1, 2, 0).reshape(S, U * S)), A, log_stable(A_), h)
+        return cls(forward_step(B), A, log_stable(A_), h, novelty)
 
 
 class _Level(NamedTuple):
@@ -175,10 +182,25 @@ class _Level(NamedTuple):
     keep: np.ndarray
 
 
-def search(A, B, log_c, qs, T: int, settings: SearchSettings) -> SearchTree:
+def search(
+    A,
+    B,
+    log_c,
+    qs,
+    T: int,
+    settings: SearchSettings,
+    *,
+    novelty: PredictionNovelty | None = None,
+    tail: np.ndarray | None = None,
+) -> SearchTree:
     """:func:`si_search` on checked arrays: expand each depth, prune its actions and observations, then the
-    backward pass."""
-    model = _Forward.of(A, B, settings.ambiguity)
+    backward pass. ``novelty`` from :func:`~dpefe._src.planning.classical.prediction_novelty`.
+
+    With ``tail [U, S]``, the ``T`` searched decisions are followed by leaves: a node at depth ``T`` has
+    ``G[u] = sum_s q[s] tail[u, s]`` (no action pruned), e.g. the DPEFE value of the decisions left
+    (:func:`~dpefe._src.planning.si_dpefe.si_dpefe_search`); ``T = 0`` then evaluates the root alone.
+    """
+    model = _Forward.of(A, B, settings.ambiguity, novelty)
     S, U = B.shape[1], B.shape[2]
     beliefs = qs[None, :]  # the nodes of the current depth, [M, S]
     levels: list[_Level] = []
@@ -191,27 +213,32 @@ def search(A, B, log_c, qs, T: int, settings: SearchSettings) -> SearchTree:
         keep = _prune_actions(immediate, depth, settings)
         levels.append(_Level(immediate, keep))
         held += immediate.nbytes + keep.nbytes
-        if depth == T - 1:
+        if depth == T - 1 and tail is None:
             break
         parent, o, weight = _prune_observations(qo, keep, settings)
         expanded.append(int(np.count_nonzero(keep)))
-        _check_level(parent.size, held, S, qo.shape[1], U, T, depth, settings)
+        _check_level(parent.size, held, S, qo.shape[1], U, T, depth, settings, "horizon" if tail is None else "depth")
         beliefs = softmax(log_stable(q_next[parent]) + model.log_A[o], axis=1)  # posterior(q', o)
         links.append((parent, weight))
         held += parent.nbytes + weight.nbytes
+    if tail is not None:
+        nodes.append(beliefs.shape[0])
+        levels.append(_Level(beliefs @ tail.T, np.ones((beliefs.shape[0], U), dtype=bool)))
     G_root = _backward(levels, links, U, settings.gamma)
     return SearchTree(G_root, tuple(nodes), tuple(expanded))
 
 
 def _expand(beliefs: np.ndarray, model: _Forward, log_c: np.ndarray):
     """Every action from every node: predicted beliefs ``[M * U, S]`` (row ``node * U + u``), outcomes
-    ``[M * U, O]`` and the one-step EFE ``[M, U]`` (risk plus ambiguity)."""
+    ``[M * U, O]`` and the one-step EFE ``[M, U]`` (risk plus ambiguity, minus the novelty)."""
     M, S = beliefs.shape
     q_next = (beliefs @ model.step).reshape(-1, S)
     qo = q_next if model.A is None else q_next @ model.A.T
     immediate = risk(qo, log_c)
     if model.h_A is not None:
         immediate = immediate + q_next @ model.h_A
+    if model.novelty is not None:
+        immediate = immediate - model.novelty(beliefs, q_next)
     return q_next, qo, immediate.reshape(M, -1)
 
 
@@ -249,14 +276,16 @@ def _level_bytes(num_children: int, num_states: int, num_obs: int, num_actions: 
     return 8 * num_children * (3 * num_states + num_actions * (num_states + 2 * num_obs) + 4 * num_actions)
 
 
-def _check_level(n_children, held, S, O, U, T, depth, settings: SearchSettings) -> None:
+def _check_level(n_children, held, S, O, U, T, depth, settings: SearchSettings, field: str) -> None:
+    """Raise :class:`IntractableError` naming ``field`` (the ``horizon`` of SI, the ``depth`` of SI with DPEFE
+    leaves, ``T``) when building the next level would exceed the memory limit."""
     need = held + 2 * 8 * n_children + _level_bytes(n_children, S, O, U)
     if need > settings.memory_limit and not settings.force:
         raise IntractableError(
-            "horizon",
-            f"sophisticated inference at horizon {T} grows a tree of {n_children:,} nodes at depth "
+            field,
+            f"sophisticated inference at {field} {T} grows a tree of {n_children:,} nodes at depth "
             f"{depth + 1} needing about {format_bytes(need)}, more than the limit of "
-            f"{format_bytes(settings.memory_limit)}; use a shorter horizon, pruning, DPEFE (dp_efe), a larger "
+            f"{format_bytes(settings.memory_limit)}; use a shorter {field}, pruning, DPEFE (dp_efe), a larger "
             "memory_limit, or force=True",
         )
 
