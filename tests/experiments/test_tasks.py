@@ -124,3 +124,20 @@ def test_report_draws_a_task_figure_with_both_models(tmp_path):
     assert png.stat().st_size > 10_000 and ":" not in png.name
     svg = next(p for p in paths if p.suffix == ".svg").read_text()
     assert svg.count("success rate") == 2 and "learned-model" in svg
+
+
+def test_a_learned_model_learns_the_terminal_states_as_absorbing():
+    from dpefe._src.envs.gym_tasks import GymTask
+    from dpefe._src.experiments.agents import build_agent
+
+    task = GymTask("FrozenLake-v1", {"is_slippery": False})
+    agent = build_agent("dpefe", task, [0], model="learned", horizon=10)
+    assert agent.config.learn_terminal
+    agent.reset(np.array([0]))
+    for action, state in ((1, 4), (1, 8), (2, 9), (2, 10), (1, 14)):  # down, down, right, right, down: no hole
+        agent.observe([action], [state], [0.0], [False], [False])
+    agent.observe([2], [15], [1.0], [True], [False])  # the goal, terminal
+    b = agent.b[0]
+    assert np.all(b[15, 15, :] >= 1.0)  # every action stays at the goal, once each
+    paper = build_agent("dpefe", task, [0], model="learned", learn_terminal=False)
+    assert not paper.config.learn_terminal

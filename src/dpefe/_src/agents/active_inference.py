@@ -83,6 +83,10 @@ class ActiveInferenceConfig(AgentConfig):
             and ``B`` (their Dirichlet counts), in the expected free energy the agent plans with:
             ``G = risk + ambiguity - eta (novelty_A + novelty_B)`` (default 0: none; 1 is pymdp's
             ``use_param_info_gain=True``). A positive weight needs a learned ``A`` or ``B``.
+        learn_terminal: on a terminated step, learn the state reached as absorbing (one count of it staying put
+            under every action), as Gymnasium's terminal states are; a learned ``B`` otherwise never sees what
+            follows a terminal state. Default False, Algorithm 1 as in the paper (``build_agent`` sets it for
+            tasks other than the mazes).
     """
 
     learning_rate: float = 1.0
@@ -93,6 +97,7 @@ class ActiveInferenceConfig(AgentConfig):
     engine: Engine = Engine.AUTO
     goal_doubt: int = 3
     novelty: float = 0.0
+    learn_terminal: bool = False
 
     def __post_init__(self) -> None:
         _set(self, "learning_rate", checks.positive("learning_rate", self.learning_rate))
@@ -102,6 +107,7 @@ class ActiveInferenceConfig(AgentConfig):
         _set(self, "alpha", checks.precision("alpha", self.alpha))
         _set(self, "engine", checks.choice("engine", self.engine, Engine))
         _set(self, "goal_doubt", checks.whole_number("goal_doubt", self.goal_doubt))
+        _set(self, "learn_terminal", checks.flag("learn_terminal", self.learn_terminal))
         _set(self, "novelty", checks.positive("novelty", self.novelty, allow_zero=True))
 
 
@@ -283,6 +289,16 @@ class ActiveInferenceAgent(Agent):
         rewards = np.asarray(rewards, dtype=float).reshape(-1)
         terminated = np.asarray(terminated, dtype=bool).reshape(-1)
         self._learn_preferences(rows, obs, rewards, terminated)
+        if self.config.learn_terminal and terminated.any():
+            self._learn_absorbing(rows[terminated], obs[terminated])
+
+    def _learn_absorbing(self, rows: np.ndarray, obs: np.ndarray) -> None:
+        """``learn_terminal``: the terminal state of ``rows`` stays put under every action, learned as one count
+        each (the belief, at the terminal observation, is updated as after a step that stays)."""
+        for u in range(self.num_actions):
+            change = self.engine.observe(rows, np.full(rows.size, u, dtype=np.intp), obs)
+            if change is not None:
+                self._note_change(rows, change)
 
     def end_episode(self, rows: np.ndarray | None = None) -> None:
         rows = self.rows(rows)

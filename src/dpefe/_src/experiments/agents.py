@@ -107,6 +107,8 @@ def build_agent(
         prior = task.true_model() if kind is ModelKind.TRUE else task.learned_model(epsilon)
         if cls is AIFT1Agent and prior.log_C is not None:  # it learns its preference from the rewards (eq. 36)
             prior = dataclasses.replace(prior, log_C=None)
+        if not isinstance(task, GridTask):  # a learned B learns the task's terminal states as absorbing
+            options.setdefault("learn_terminal", True)
         return cls(prior, seeds=agent_seeds, **options)
     return cls(task.num_observations, task.num_actions, seeds=agent_seeds, **options)
 
