@@ -55,6 +55,7 @@ def test_an_experiment_name_keeps_its_configuration(tmp_path):
     store = ResultsStore(tmp_path)
     store.register_experiment("exp", {"env": "maze-11x11", "episodes": 20})
     store.register_experiment("exp", {"episodes": 20, "env": "maze-11x11"})  # same config, any key order
+    store.write_run("exp", "dpefe", 0, _rows(2), seconds=1.0)  # a finished run fixes the configuration
     with pytest.raises(ConfigError) as err:
         store.register_experiment("exp", {"env": "maze-11x11", "episodes": 30})
     assert err.value.field == "experiment" and "another configuration" in str(err.value)
@@ -65,6 +66,7 @@ def test_an_agent_keeps_its_configuration_within_an_experiment(tmp_path):
     store = ResultsStore(tmp_path)
     store.register_agent("exp", "dpefe", {"preset": "paper", "options": {}})
     store.register_agent("exp", "random", {"preset": "reference", "options": {}})
+    store.write_run("exp", "dpefe", 0, _rows(2), seconds=1.0)
     with pytest.raises(ConfigError) as err:
         store.register_agent("exp", "dpefe", {"preset": "paper", "options": {"horizon": 10}})
     assert err.value.field == "agent"

@@ -28,6 +28,7 @@ __all__ = [
     "precision",
     "memory_limit",
     "seed_list",
+    "real_array",
     "number_array",
     "distribution",
     "counts",
@@ -143,12 +144,14 @@ def seed_list(value: object) -> list:
 # -- arrays -------------------------------------------------------------------------------------------------
 
 
-def number_array(field: str, value: object, *, ndim: int) -> np.ndarray:
-    """``value`` as a float array of at least ``ndim`` axes, finite and non-negative."""
+def real_array(field: str, value: object, *, ndim: int) -> np.ndarray:
+    """``value`` as a float array of at least ``ndim`` axes of finite real numbers (no complex, bool or object)."""
     try:
         raw = np.asarray(value)
         if np.iscomplexobj(raw):
             raise ModelError(field, "expected real numbers, got complex values")
+        if raw.dtype == bool:
+            raise ModelError(field, "expected numbers, got booleans (use a float array)")
         arr = raw.astype(float, copy=False)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, ModelError):
@@ -159,6 +162,12 @@ def number_array(field: str, value: object, *, ndim: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         bad = "NaN" if np.any(np.isnan(arr)) else "inf"
         raise ModelError(field, f"contains {bad}; every entry must be a finite number")
+    return arr
+
+
+def number_array(field: str, value: object, *, ndim: int) -> np.ndarray:
+    """``value`` as a float array of at least ``ndim`` axes, finite and non-negative."""
+    arr = real_array(field, value, ndim=ndim)
     if np.any(arr < 0):
         raise ModelError(field, f"contains negative entries (smallest {arr.min():.3g}); expected values >= 0")
     return arr

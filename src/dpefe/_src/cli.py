@@ -274,11 +274,13 @@ class _Bar:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from .experiments.orchestration import run_experiment
+    from .experiments.orchestration import check_units, run_experiment
     from .experiments.store import ResultsStore
     from .experiments.summary import summarise
 
     experiments = _experiments_of(args)
+    for experiment in experiments:
+        check_units(experiment)  # every option checked before the store is created or written
     store = ResultsStore(Path(args.out))
     start = time.perf_counter()
     for experiment in experiments:

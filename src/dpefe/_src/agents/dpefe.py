@@ -127,11 +127,12 @@ class DPEFEAgent(ActiveInferenceAgent):
         episode of 79 decisions (the published ``N = 80`` counts time points), then uniformly random actions.
         """
         S = checks.whole_number("num_states", num_states, low=1)
+        U = checks.whole_number("num_actions", num_actions, low=1)
         goal = checks.whole_number("goal", goal, high=S - 1)
         seeds = checks.seed_list(seeds)
         if prior_seeds is None:
             prior_seeds = [RunSeeds(s).prior for s in seeds]
-        prior = random_transition_prior(checks.seed_list(prior_seeds), S, num_actions)
+        prior = random_transition_prior(checks.seed_list(prior_seeds), S, U)
         logits = np.zeros(S)
         logits[goal] = 100.0
         model = GenerativeModel.create(

@@ -128,8 +128,8 @@ class Experiment:
             raise ConfigError("description", f"expected a string, got {self.description!r}")
         check_env(self.env)
         put("env_options", _check_env_options(self.env_options, self.env))
-        if self.model is not None:
-            put("model", checks.choice("model", self.model, ModelKind))
+        if self.model is not None:  # TOML and --set read model=true as a boolean
+            put("model", checks.choice("model", "true" if self.model is True else self.model, ModelKind))
         put("stochastic", checks.flag("stochastic", self.stochastic))
         put("noise", checks.choice("noise", self.noise, Noise))
         if self.noise is Noise.REFERENCE and not self.stochastic:

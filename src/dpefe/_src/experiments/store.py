@@ -21,6 +21,7 @@ Tables:
 
 from __future__ import annotations
 
+import functools
 import json
 import sqlite3
 from collections.abc import Iterable, Iterator
@@ -133,6 +134,7 @@ class ResultsStore:
         try:
             db = sqlite3.connect(self.path, timeout=60.0)
             try:
+                _refuse_foreign(db, path)  # before anything is written to someone else's file
                 db.executescript(_SCHEMA)
                 for table, columns in (("runs", _RUN_COLUMNS), ("episodes", _EPISODE_COLUMNS)):
                     have = {r[1] for r in db.execute(f"PRAGMA table_info({table})")}
@@ -142,31 +144,43 @@ class ResultsStore:
                 db.commit()
             finally:
                 db.close()
+        except sqlite3.OperationalError as exc:
+            raise _unusable(path, exc) from None
         except sqlite3.DatabaseError as exc:
             raise ConfigError("out", f"{path} is not a dpefe results database ({exc})") from None
 
     @contextmanager
     def _connect(self) -> Iterator[sqlite3.Connection]:
-        db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
+        """One transaction; a store that cannot be written (read-only, full disk) raises one ``ConfigError``
+        and keeps what it held (the transaction is rolled back)."""
         try:
-            db.execute("BEGIN IMMEDIATE")  # one transaction, holding the write lock from its start
+            db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
             try:
-                yield db
-            except BaseException:
-                db.execute("ROLLBACK")
-                raise
-            db.execute("COMMIT")
-        finally:
-            db.close()
+                db.execute("BEGIN IMMEDIATE")  # one transaction, holding the write lock from its start
+                try:
+                    yield db
+                except BaseException:
+                    if db.in_transaction:
+                        db.execute("ROLLBACK")
+                    raise
+                db.execute("COMMIT")
+            finally:
+                db.close()
+        except sqlite3.OperationalError as exc:
+            raise _unusable(self.path, exc) from None
 
     def register_experiment(self, name: str, config: dict) -> None:
-        """Record ``config`` for experiment ``name``; refuse a different config under a name already used."""
+        """Record ``config`` for experiment ``name``; refuse a different config under a name already used by a run
+        (one registered but never run, e.g. killed before its first run, takes the new config)."""
         text = json.dumps(config, sort_keys=True)
         with self._connect() as db:
             row = db.execute("SELECT config FROM experiments WHERE name = ?", (name,)).fetchone()
-            if row is None:
+            ran = db.execute(
+                "SELECT 1 FROM runs WHERE experiment = ? AND status = 'finished' LIMIT 1", (name,)
+            ).fetchone()
+            if row is None or (ran is None and json.loads(row[0]) != json.loads(text)):  # nothing run under it yet
                 db.execute(
-                    "INSERT INTO experiments (name, config, created) VALUES (?, ?, ?)",
+                    "INSERT OR REPLACE INTO experiments (name, config, created) VALUES (?, ?, ?)",
                     (name, text, _now()),
                 )
             elif json.loads(row[0]) != json.loads(text):
@@ -183,9 +197,13 @@ class ResultsStore:
             row = db.execute(
                 "SELECT config FROM agents WHERE experiment = ? AND agent = ?", (experiment, agent)
             ).fetchone()
-            if row is None:
+            ran = db.execute(
+                "SELECT 1 FROM runs WHERE experiment = ? AND agent = ? AND status = 'finished' LIMIT 1",
+                (experiment, agent),
+            ).fetchone()
+            if row is None or (ran is None and json.loads(row[0]) != json.loads(text)):  # nothing run by it yet
                 db.execute(
-                    "INSERT INTO agents (experiment, agent, config) VALUES (?, ?, ?)",
+                    "INSERT OR REPLACE INTO agents (experiment, agent, config) VALUES (?, ?, ?)",
                     (experiment, agent, text),
                 )
             elif json.loads(row[0]) != json.loads(text):
@@ -369,6 +387,43 @@ def _write_preferences(db: sqlite3.Connection, experiment: str, agent: str, seed
         "INSERT OR REPLACE INTO preferences (experiment, agent, seed, C) VALUES (?, ?, ?, ?)",
         (experiment, agent, int(seed), np.asarray(C, dtype=np.float64).tobytes()),
     )
+
+
+def _unusable(path: Path, exc: sqlite3.OperationalError) -> ConfigError:
+    """The one-line error for a store SQLite cannot open or write (read-only, full disk, locked too long)."""
+    return ConfigError("out", f"cannot use the results store {path} ({exc}); results already in it are unchanged")
+
+
+@functools.cache
+def _columns() -> dict[str, frozenset[str]]:
+    """Each table of the schema and the columns every dpefe store has had (without those added since)."""
+    db = sqlite3.connect(":memory:")
+    try:
+        db.executescript(_SCHEMA)
+        names = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        return {t: frozenset(r[1] for r in db.execute(f"PRAGMA table_info({t})")) for t in names}
+    finally:
+        db.close()
+
+
+def _refuse_foreign(db: sqlite3.Connection, path: Path) -> None:
+    """Raise ``ConfigError`` if ``db`` holds tables but is not a dpefe store (none of its tables, or one of them
+    without its columns)."""
+    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    if not tables:
+        return
+    expected = _columns()
+    added = {"runs": _RUN_COLUMNS.keys(), "episodes": _EPISODE_COLUMNS.keys()}
+    if not tables & expected.keys():
+        shown = ", ".join(sorted(tables)[:5])
+        raise ConfigError("out", f"{path} is another program's SQLite database (tables {shown}); choose another --out")
+    for table in sorted(tables & expected.keys()):
+        have = {r[1] for r in db.execute(f"PRAGMA table_info({table})")}
+        missing = expected[table] - have - set(added.get(table, ()))
+        if missing:
+            raise ConfigError(
+                "out", f"{path} is not a dpefe results database (its table {table} has no {', '.join(sorted(missing))})"
+            )
 
 
 def _now() -> str:

@@ -337,9 +337,7 @@ def efe_at_belief(G: np.ndarray, qs: np.ndarray, step: int | np.ndarray) -> np.n
     Returns:
         ``[..., U]``.
     """
-    G = np.asarray(G, dtype=float)
-    if G.ndim < 3:
-        raise ModelError("G", f"expected [..., T, U, S] from dp_efe, got shape {G.shape}")
+    G = checks.real_array("G", G, ndim=3)
     T, S = G.shape[-3], G.shape[-1]
     qs = checks.distribution("qs", qs, ndim=1)
     if qs.shape[-1] != S:
