@@ -261,7 +261,9 @@ class ActiveInferenceAgent(Agent):
         rows = self.rows(rows)
         obs = self._indices("observations", observations, rows.size, self.num_obs)
         D = self.D[rows] if self.d is None else self.d[rows] / self.d[rows].sum(axis=1, keepdims=True)
-        self.engine.reset(rows, obs, D)
+        change = self.engine.reset(rows, obs, D)
+        if change is not None:
+            self._note_change(rows, change)
         if self.d is not None:
             self.d[rows] += self.config.learning_rate * self.engine.qs[rows]
         self.t[rows] = 0

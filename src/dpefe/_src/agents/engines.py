@@ -260,11 +260,19 @@ class DenseEngine:
             return None
         return np.array(np.broadcast_to(part.dense_counts(), (runs, *shape)), dtype=float)
 
-    def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
+    def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> np.ndarray | None:
+        """The first belief of an episode; a learned ``A`` counts its observation (and, refreshed each step,
+        its touched columns are refreshed: the largest change of each row's means, else None)."""
         qs = truncate(infer_states(prior, self.A, obs, models=rows if self.A.ndim == 3 else None), self.tol)
-        if self.a is not None:
-            add_likelihood_counts(self.a, rows, obs, qs, lr=self.lr)
         self.qs[rows] = qs
+        if self.a is None:
+            return None
+        add_likelihood_counts(self.a, rows, obs, qs, lr=self.lr)
+        if not self.refresh_each_step:
+            return None
+        change = np.zeros(rows.size)
+        self._refresh_likelihood(rows, qs, change)
+        return change
 
     def observe(self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray) -> np.ndarray | None:
         qs_prev = self.qs[rows]
@@ -294,16 +302,20 @@ class DenseEngine:
                 self.B[r, :, cols, u] = new
                 self.b_total[r, cols, u] = np.where(touched[..., 0], counts.sum(axis=-1), self.b_total[r, cols, u])
         if self.a is not None:
-            for part, (cols,) in support_groups([qs], self.tol):
-                r = rows[part, None]
-                touched = (np.take_along_axis(qs[part], cols, axis=1) > 0)[..., None]
-                old = self.A[r, :, cols]  # [k, K, O]
-                counts = self.a[r, :, cols]
-                new = np.where(touched, dirichlet_mean(counts, axis=-1), old)
-                change[part] = np.maximum(change[part], np.abs(new - old).max(axis=(1, 2)))
-                self.A[r, :, cols] = new
-                self.a_total[r, cols] = np.where(touched[..., 0], counts.sum(axis=-1), self.a_total[r, cols])
+            self._refresh_likelihood(rows, qs, change)
         return change
+
+    def _refresh_likelihood(self, rows: np.ndarray, qs: np.ndarray, change: np.ndarray) -> None:
+        """Recompute ``A[:, s]`` for ``s`` with ``qs[s] > 0``; raise ``change`` to each row's largest move."""
+        for part, (cols,) in support_groups([qs], self.tol):
+            r = rows[part, None]
+            touched = (np.take_along_axis(qs[part], cols, axis=1) > 0)[..., None]
+            old = self.A[r, :, cols]  # [k, K, O]
+            counts = self.a[r, :, cols]
+            new = np.where(touched, dirichlet_mean(counts, axis=-1), old)
+            change[part] = np.maximum(change[part], np.abs(new - old).max(axis=(1, 2)))
+            self.A[r, :, cols] = new
+            self.a_total[r, cols] = np.where(touched[..., 0], counts.sum(axis=-1), self.a_total[r, cols])
 
     def end_episode(self, rows: np.ndarray) -> np.ndarray | None:
         if self.refresh_each_step or (self.a is None and self.b is None):
