@@ -119,3 +119,30 @@ def test_two_runs_on_one_folder_do_not_corrupt_it(tmp_path):
 @pytest.mark.faults
 def test_many_pairs_of_runs_on_one_folder(tmp_path):
     _concurrent(tmp_path, rounds=int(os.environ.get("DPEFE_FAULT_ROUNDS", "3")))
+
+
+def test_a_run_whose_episodes_were_deleted_is_run_again(tmp_path):
+    import sqlite3
+
+    from dpefe._src.experiments.config import Experiment
+    from dpefe._src.experiments.orchestration import run_experiment
+    from dpefe._src.experiments.store import ResultsStore
+
+    experiment = Experiment(agents=("random",), seeds=3, episodes=4, max_steps=50)
+    store = ResultsStore(tmp_path)
+    run_experiment(experiment, store, backend="serial")
+    whole = store.episodes()
+    with sqlite3.connect(store.path) as db:
+        db.execute("DELETE FROM episodes WHERE seed = 1 AND episode = 2")
+    assert store.finished_seeds(experiment.label, "random") == {0, 2}
+    outcome = run_experiment(experiment, store, backend="serial")
+    assert [r.seed for r in outcome.made["random"]] == [1]
+    assert store.episodes() == whole
+
+
+def test_the_published_dense_prior_is_refused_before_it_is_allocated():
+    from dpefe import DPEFEAgent, IntractableError
+
+    with pytest.raises(IntractableError) as info:
+        DPEFEAgent.reference(200_000, 4, seeds=[0, 1], goal=3, prior_seeds=[0, 1])
+    assert info.value.field == "num_states" and "dense random prior" in str(info.value)

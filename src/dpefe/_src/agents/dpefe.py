@@ -79,8 +79,25 @@ class DPEFEConfig(ActiveInferenceConfig):
 
 def random_transition_prior(prior_seeds: Sequence[SeedLike], num_states: int, num_actions: int) -> np.ndarray:
     """Random Dirichlet counts ``[N, S, S, U]``, each column normalised to total 1 (the published DPEFE prior),
-    run ``n``'s drawn from ``prior_seeds[n]`` alone, so it does not depend on the batch."""
-    out = np.empty((len(prior_seeds), num_states, num_states, num_actions))
+    run ``n``'s drawn from ``prior_seeds[n]`` alone, so it does not depend on the batch.
+
+    Raises:
+        IntractableError: (field ``num_states``) when the ``N S S U`` counts, with one run's draw beside them, would
+            need more than half the memory available now.
+    """
+    from ..errors import IntractableError
+    from ..planning.memory import format_bytes, memory_limit
+
+    N, S, U = len(prior_seeds), num_states, num_actions
+    need, limit = 8.0 * (N + 1) * S * S * U, memory_limit(None)
+    if need > limit:
+        raise IntractableError(
+            "num_states",
+            f"the published DPEFE's dense random prior of {N} runs x {S} x {S} x {U} needs {format_bytes(need)}, "
+            f"more than the limit of {format_bytes(limit)}; use fewer runs per batch or the paper preset's sparse "
+            "flat prior",
+        )
+    out = np.empty((N, S, S, U))
     for n, seed in enumerate(prior_seeds):
         counts = np.random.default_rng(seed).random((num_states, num_states, num_actions))
         out[n] = counts / counts.sum(axis=0, keepdims=True)

@@ -219,10 +219,14 @@ class ResultsStore:
         return None if row is None else json.loads(row[0])
 
     def finished_seeds(self, experiment: str, agent: str) -> set[int]:
-        """Seeds whose run of ``agent`` in ``experiment`` is complete."""
+        """Seeds whose run of ``agent`` in ``experiment`` is complete: finished, with every episode it recorded
+        still in the ``episodes`` table (a run whose rows were deleted is run again)."""
         with self._connect() as db:
             rows = db.execute(
-                "SELECT seed FROM runs WHERE experiment = ? AND agent = ? AND status = 'finished'", (experiment, agent)
+                "SELECT seed FROM runs r WHERE experiment = ? AND agent = ? AND status = 'finished' AND episodes = "
+                "(SELECT COUNT(*) FROM episodes e WHERE e.experiment = r.experiment AND e.agent = r.agent "
+                "AND e.seed = r.seed)",
+                (experiment, agent),
             )
             return {r[0] for r in rows}
 
