@@ -146,3 +146,21 @@ def test_the_published_dense_prior_is_refused_before_it_is_allocated():
     with pytest.raises(IntractableError) as info:
         DPEFEAgent.reference(200_000, 4, seeds=[0, 1], goal=3, prior_seeds=[0, 1])
     assert info.value.field == "num_states" and "dense random prior" in str(info.value)
+
+
+@pytest.mark.parametrize("delay", [0.1, 0.25, 0.5])
+def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = "import sys, dpefe_cli; sys.exit(dpefe_cli.main())"
+    argv = ["run", "--agent", "random", "--seeds", "2", "--episodes", "50", "--out", str(tmp_path), "--quiet"]
+    process = subprocess.Popen(
+        [sys.executable, "-c", script, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(delay)
+    process.send_signal(signal.SIGINT)
+    err = process.communicate(timeout=60)[1].strip().splitlines()
+    assert process.returncode == 130 and len(err) == 1 and err[0].startswith("dpefe: interrupted")

@@ -11,9 +11,12 @@ a queue while a batch runs.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue as queue_module
-from collections.abc import Callable, Sequence
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 from ..checks import Choice
@@ -134,8 +137,12 @@ _worker_queue = None
 
 
 def _init_worker(queue) -> None:  # noqa: ANN001 - a multiprocessing queue
+    """A worker: its progress queue, one numba thread, and Ctrl-C left to the parent (which stops the workers)."""
+    import signal
+
     global _worker_queue
     _worker_queue = queue
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     import numba
 
     numba.set_num_threads(1)
@@ -168,7 +175,8 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
     pool = ProcessPoolExecutor(
         max_workers=min(workers, len(batches)), mp_context=context, initializer=_init_worker, initargs=(queue,)
     )
-    pending = {pool.submit(_pool_work, b): b for b in batches}
+    with _interrupt_deferred():  # a worker half spawned when the parent exits would print a traceback
+        pending = {pool.submit(_pool_work, b): b for b in batches}
     try:
         while pending:
             done, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
@@ -183,8 +191,41 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
                     on_result(batch, results)
         _drain(queue, progress, lambda q: [q.get_nowait()])
     finally:
+        if pending:  # interrupted or failed: stop the workers now, not after their batches
+            _stop_workers(pool)
         pool.shutdown(wait=not pending, cancel_futures=True)
         queue.close()
+
+
+@contextlib.contextmanager
+def _interrupt_deferred() -> Iterator[None]:
+    """Hold a Ctrl-C (SIGINT) that arrives inside the block until its end (in the main thread; elsewhere a
+    no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda number, frame: caught.append(number))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
+
+
+def _stop_workers(pool) -> None:  # noqa: ANN001 - a ProcessPoolExecutor
+    """Terminate the pool's processes and wait for them, so that none is left running, or starting against the
+    parent's vanished queue, once the parent exits (``terminate_workers`` from Python 3.14 on)."""
+    stop = getattr(pool, "terminate_workers", None)
+    if stop is not None:
+        stop()
+        return
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=10)
 
 
 # ---------------------------------------------------------------------------- ray
