@@ -142,4 +142,5 @@ def test_help_of_the_command_and_each_subcommand_says_what_it_does():
 
 def test_the_console_script_is_installed():
     (script,) = [e for e in entry_points(group="console_scripts") if e.name == "dpefe"]
-    assert script.value == "dpefe._src.cli:main"
+    assert script.value == "dpefe_cli:main"  # outside the package: a Ctrl-C while dpefe imports is caught
+    assert callable(script.load())
