@@ -5,11 +5,12 @@ from __future__ import annotations
 import os
 import platform
 import statistics
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from dpefe._src.timing import wall_seconds
 
 
 @dataclass(frozen=True)
@@ -32,14 +33,7 @@ class Measure:
 
 def seconds(fn: Callable[[], object], repeats: int, *, warmup: int = 1) -> Measure:
     """Wall seconds of ``fn()``, ``repeats`` times after ``warmup`` untimed calls."""
-    for _ in range(warmup):
-        fn()
-    values = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        values.append(time.perf_counter() - start)
-    return Measure(tuple(values))
+    return Measure(wall_seconds(fn, repeats, warmup=warmup))
 
 
 def scaled(m: Measure, factor: float) -> Measure:

@@ -10,12 +10,12 @@ on the three mazes and open grids up to 301x301 (90,601 states), true sparse ``B
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import numpy as np
 
 from ..errors import IntractableError
+from ..timing import wall_seconds
 from .store import ResultsStore
 
 __all__ = ["measure_complexity", "HORIZONS", "STATE_HORIZON"]
@@ -28,13 +28,7 @@ STATE_HORIZON = 80
 
 
 def _time(fn: Callable[[], object], repeats: int) -> float:
-    fn()
-    values = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        values.append(time.perf_counter() - start)
-    return float(np.median(values))
+    return float(np.median(wall_seconds(fn, repeats)))
 
 
 def _against_horizon(limit: float) -> list[tuple[str, str, int, float | None]]:
