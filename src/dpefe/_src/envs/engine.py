@@ -18,7 +18,7 @@ from ..errors import InputError
 from ..seeds import UniformStreams
 from .rules import GridTask, outcome_tables, sample_new_goals, sample_start_cells, start_observations
 
-__all__ = ["GridCopies", "TrueModel", "check_seed"]
+__all__ = ["GridCopies", "TrueModel", "check_seed", "restart_streams"]
 
 #: Uniforms each copy draws per reset and per step.
 RESET_DRAWS, STEP_DRAWS = 3, 2
@@ -67,6 +67,26 @@ class TrueModel:
         return self._task.observation_kernel()
 
 
+def restart_streams(copies, rows: np.ndarray, seeds: Sequence[int | None]) -> np.ndarray:  # noqa: ANN001
+    """The stream part of a reset of ``rows`` of ``copies`` (an engine with ``streams``, ``seeds`` and ``n``): a
+    copy with a seed, or every copy at the first reset (which must reset them all), restarts its stream from that
+    seed (fresh entropy for ``None``); the others continue. Returns the rows restarted."""
+    if copies.streams is None and rows.size != copies.n:
+        raise InputError("reset_mask", "the first reset must reset every copy (call reset() without a mask)")
+    fresh = copies.streams is None
+    restart = [i for i, s in enumerate(seeds) if s is not None or fresh]
+    restart_rows = rows[restart]
+    if restart:
+        restart_seeds = [_fresh_seed() if seeds[i] is None else seeds[i] for i in restart]
+        if copies.streams is None:
+            copies.streams = UniformStreams(restart_seeds)  # all rows, in order
+        else:
+            copies.streams.reseed(restart_rows, restart_seeds)
+        for r, s in zip(restart_rows, restart_seeds, strict=True):
+            copies.seeds[r] = s
+    return restart_rows
+
+
 class GridCopies:
     """The state of N copies of a task: positions, goals, episode counters, step counts, random streams.
 
@@ -104,21 +124,9 @@ class GridCopies:
         counter restarts at 0 and its goal is the task's. Otherwise its stream and episode counter continue.
         """
         task = self.task
-        if self.streams is None and rows.size != self.n:
-            raise InputError("reset_mask", "the first reset must reset every copy (call reset() without a mask)")
-        fresh = self.streams is None
-        restart = [i for i, s in enumerate(seeds) if s is not None or fresh]
-        if restart:
-            restart_rows = rows[restart]
-            restart_seeds = [_fresh_seed() if seeds[i] is None else seeds[i] for i in restart]
-            if self.streams is None:
-                self.streams = UniformStreams(restart_seeds)  # all rows, in order
-            else:
-                self.streams.reseed(restart_rows, restart_seeds)
-            for r, s in zip(restart_rows, restart_seeds, strict=True):
-                self.seeds[r] = s
-            self.episode[restart_rows] = -1
-            self.goal[restart_rows] = task.goal
+        restarted = restart_streams(self, rows, seeds)
+        self.episode[restarted] = -1
+        self.goal[restarted] = task.goal
         self.episode[rows] += 1
         u = self.streams.draw(rows, size=RESET_DRAWS)
         if task.goal_change_every is not None:

@@ -24,7 +24,7 @@ from ..errors import ConfigError, InputError, ModelError
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import UniformStreams, sample_categorical
 from ..tables import ColumnTable
-from .engine import check_seed
+from .engine import check_seed, restart_streams
 from .vector import CopiesVectorEnv
 
 __all__ = ["TabularTask", "TabularCopies", "TabularVectorEnv", "TabularEnv"]
@@ -181,18 +181,7 @@ class TabularCopies:
 
     def reset(self, rows: np.ndarray, seeds: Sequence[int | None]) -> None:
         """New episodes in copies ``rows``; ``seeds`` (``None``: continue the stream) restart a copy's stream."""
-        if self.streams is None and rows.size != self.n:
-            raise InputError("reset_mask", "the first reset must reset every copy (call reset() without a mask)")
-        fresh = self.streams is None
-        restart = [i for i, s in enumerate(seeds) if s is not None or fresh]
-        if restart:
-            chosen = [int(np.random.SeedSequence().entropy) if seeds[i] is None else seeds[i] for i in restart]
-            if self.streams is None:
-                self.streams = UniformStreams(chosen)
-            else:
-                self.streams.reseed(rows[restart], chosen)
-            for r, s in zip(rows[restart], chosen, strict=True):
-                self.seeds[r] = s
+        restart_streams(self, rows, seeds)
         u = self.streams.draw(rows, size=2)
         self.state[rows] = sample_categorical(np.broadcast_to(self._D, (rows.size, self._D.size)), u[:, 0])
         self.observation[rows] = self._observe(self.state[rows], u[:, 1])
