@@ -175,9 +175,10 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
     pool = ProcessPoolExecutor(
         max_workers=min(workers, len(batches)), mp_context=context, initializer=_init_worker, initargs=(queue,)
     )
-    with _interrupt_deferred():  # a worker half spawned when the parent exits would print a traceback
-        pending = {pool.submit(_pool_work, b): b for b in batches}
+    pending: dict = {}
     try:
+        with _interrupt_deferred():  # a worker half spawned when the parent exits would print a traceback
+            pending = {pool.submit(_pool_work, b): b for b in batches}
         while pending:
             done, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
             _drain(queue, progress, lambda q: [q.get_nowait()])
