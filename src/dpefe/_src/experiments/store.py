@@ -136,12 +136,11 @@ class ResultsStore:
             try:
                 _refuse_foreign(db, path)  # before anything is written to someone else's file
                 db.executescript(_SCHEMA)
-                for table, columns in (("runs", _RUN_COLUMNS), ("episodes", _EPISODE_COLUMNS)):
-                    have = {r[1] for r in db.execute(f"PRAGMA table_info({table})")}
-                    for column, kind in columns.items():
-                        if column not in have:
-                            db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
-                db.commit()
+                if _missing_columns(db):  # checked again under the write lock: another process may add them first
+                    db.execute("BEGIN IMMEDIATE")
+                    for table, column, kind in _missing_columns(db):
+                        db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
+                    db.execute("COMMIT")
             finally:
                 db.close()
         except sqlite3.OperationalError as exc:
@@ -384,6 +383,15 @@ class ResultsStore:
         query += " ORDER BY experiment, agent, seed, episode"
         with self._connect() as db:
             return db.execute(query, args).fetchall()
+
+
+def _missing_columns(db: sqlite3.Connection) -> list[tuple[str, str, str]]:
+    """``(table, column, type)`` of the columns added since the tables' first form that ``db`` lacks."""
+    missing = []
+    for table, columns in (("runs", _RUN_COLUMNS), ("episodes", _EPISODE_COLUMNS)):
+        have = {r[1] for r in db.execute(f"PRAGMA table_info({table})")}
+        missing += [(table, column, kind) for column, kind in columns.items() if column not in have]
+    return missing
 
 
 def _write_preferences(db: sqlite3.Connection, experiment: str, agent: str, seed: int, C: np.ndarray) -> None:
