@@ -7,14 +7,17 @@ store is lost (each finished run was written in its own transaction).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ExperimentFailed, InputError
+from .errors import ExperimentFailed, InputError, Terminated
 from .version import __version__
 
 EPILOG = "Run 'dpefe COMMAND --help' for the options of a command."
@@ -407,19 +410,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.handler(args)
+        with _sigterm_unwinds():
+            return args.handler(args)
     except InputError as exc:
         print(f"dpefe: error: {exc}", file=sys.stderr)
         return 2
     except ExperimentFailed as exc:
         print(f"dpefe: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print(
-            "dpefe: interrupted; finished runs are in the store and the next run resumes from them",
-            file=sys.stderr,
-        )
-        return 130
+    except KeyboardInterrupt as exc:
+        how, status = ("terminated", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
+        print(f"dpefe: {how}; finished runs are in the store and the next run resumes from them", file=sys.stderr)
+        return status
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds():
+    """Within the block, SIGTERM raises :class:`Terminated` (so workers are stopped as on a Ctrl-C) instead of
+    ending the process at once; outside the main thread, or where SIGTERM is ignored, it changes nothing."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) is signal.SIG_IGN:
+        yield
+        return
+
+    def terminate(number, frame):  # noqa: ANN001
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

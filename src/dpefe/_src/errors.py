@@ -6,7 +6,7 @@ Every user mistake (a bad array, an unknown maze, a bad configuration field) rai
 
 from __future__ import annotations
 
-__all__ = ["InputError", "ModelError", "ConfigError", "IntractableError", "ExperimentFailed"]
+__all__ = ["InputError", "ModelError", "ConfigError", "IntractableError", "ExperimentFailed", "Terminated"]
 
 
 class InputError(ValueError):
@@ -32,3 +32,8 @@ class IntractableError(InputError):
 
 class ExperimentFailed(RuntimeError):
     """Some batches of an experiment raised; their runs are marked ``failed`` in the store, the others are kept."""
+
+
+class Terminated(KeyboardInterrupt):
+    """The command was asked to stop by SIGTERM (``kill``, a job scheduler): it unwinds as a Ctrl-C does, stopping
+    its workers, and exits with status 143."""

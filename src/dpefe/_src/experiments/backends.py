@@ -16,6 +16,7 @@ import os
 import queue as queue_module
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -136,16 +137,25 @@ def execute(
 _worker_queue = None
 
 
-def _init_worker(queue) -> None:  # noqa: ANN001 - a multiprocessing queue
-    """A worker: its progress queue, one numba thread, and Ctrl-C left to the parent (which stops the workers)."""
+def _init_worker(queue, parent: int) -> None:  # noqa: ANN001 - a multiprocessing queue
+    """A worker: its progress queue, one numba thread, Ctrl-C left to the parent (which stops the workers), and
+    an exit as soon as the parent ``parent`` (a pid) is gone, e.g. killed with SIGKILL, rather than stepping its
+    batch on for hours with nobody to take the result."""
     import signal
 
     global _worker_queue
     _worker_queue = queue
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_exit_with_parent, args=(parent,), name="dpefe-parent-watch", daemon=True).start()
     import numba
 
     numba.set_num_threads(1)
+
+
+def _exit_with_parent(parent: int, every: float = 0.5) -> None:
+    while os.getppid() == parent:
+        time.sleep(every)
+    os._exit(1)
 
 
 def _queue_progress(queue) -> Progress:  # noqa: ANN001
@@ -173,7 +183,10 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
     pool = ProcessPoolExecutor(
-        max_workers=min(workers, len(batches)), mp_context=context, initializer=_init_worker, initargs=(queue,)
+        max_workers=min(workers, len(batches)),
+        mp_context=context,
+        initializer=_init_worker,
+        initargs=(queue, os.getpid()),
     )
     pending: dict = {}
     try:
@@ -200,19 +213,22 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
 
 @contextlib.contextmanager
 def _interrupt_deferred() -> Iterator[None]:
-    """Hold a Ctrl-C (SIGINT) that arrives inside the block until its end (in the main thread; elsewhere a
-    no-op)."""
+    """Hold a Ctrl-C (SIGINT), or a SIGTERM that a Python handler would raise on, that arrives inside the block
+    until its end, then raise it (in the main thread; elsewhere a no-op)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     caught: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda number, frame: caught.append(number))
+    held = [s for s in (signal.SIGINT, signal.SIGTERM) if callable(signal.getsignal(s))]
+    previous = {s: signal.signal(s, lambda number, frame: caught.append(number)) for s in held}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     if caught:
-        raise KeyboardInterrupt
+        previous[caught[0]](caught[0], None)
+        raise KeyboardInterrupt  # the previous handler returned (it did not raise)
 
 
 def _stop_workers(pool) -> None:  # noqa: ANN001 - a ProcessPoolExecutor
@@ -253,7 +269,7 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
         ray.init(address=address, **options)
     try:
         queue = Queue()
-        task = ray.remote(num_cpus=1)(_ray_work)
+        task = ray.remote(num_cpus=1, max_retries=3)(_ray_work)  # a worker that dies is retried
         pending = {task.remote(b, queue): b for b in batches}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1, timeout=0.25)

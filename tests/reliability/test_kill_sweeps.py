@@ -1,0 +1,203 @@
+"""A sweep killed with SIGKILL at random moments and resumed each time ends with the rows of an uninterrupted run,
+on every backend; a killed command leaves no worker behind; SIGTERM stops a command as a Ctrl-C does; a Ray worker
+killed mid-task is retried and its runs written once (issue 9).
+
+The rounds behind the ``faults`` marker take ``DPEFE_FAULT_ROUNDS`` kills (3 by default, as CI runs them; the
+issue's figure is 20) at moments drawn from ``DPEFE_FAULT_SEED`` (default 0).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import pytest
+
+SWEEP = """
+env = "maze-11x11"
+stochastic = true
+agents = ["q-learning", "aif-t1"]
+seeds = 6
+episodes = 4
+max_steps = 400
+
+[sweep]
+"aif-t1.e" = [100.0, 1000.0]
+"""
+
+
+def _command(toml, out, backend: str) -> list[str]:
+    return [
+        sys.executable, "-m", "dpefe", "run", str(toml), "--batch-size", "2", "--backend", backend, "--workers", "2",
+        "--out", str(out), "--quiet",
+    ]  # fmt: skip
+
+
+def _rows(path) -> list:
+    with sqlite3.connect(path) as db:
+        return db.execute("SELECT * FROM episodes ORDER BY experiment, agent, seed, episode").fetchall()
+
+
+def _consistent(path) -> None:
+    """No run is partly written and no episode belongs to a run that is not finished."""
+    if not path.exists():
+        return
+    with sqlite3.connect(path, timeout=30) as db:
+        if not db.execute("SELECT 1 FROM sqlite_master WHERE name = 'episodes'").fetchone():
+            return
+        partial = db.execute(
+            "SELECT agent, seed, COUNT(*) FROM episodes GROUP BY experiment, agent, seed HAVING COUNT(*) != 4"
+        ).fetchall()
+        orphans = db.execute(
+            "SELECT COUNT(*) FROM episodes e WHERE NOT EXISTS (SELECT 1 FROM runs r WHERE r.experiment = e.experiment "
+            "AND r.agent = e.agent AND r.seed = e.seed AND r.status = 'finished')"
+        ).fetchone()[0]
+    assert partial == [] and orphans == 0, (partial, orphans)
+
+
+def _descendants(pid: int) -> set[int]:
+    """The processes whose parent chain leads to ``pid`` (from /proc)."""
+    parents = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    parents[int(entry)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {p for p, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return "zombie" not in f.read().lower()
+    except OSError:
+        return False
+
+
+def _wait_gone(pids: set[int], seconds: float) -> set[int]:
+    deadline = time.time() + seconds
+    while time.time() < deadline and any(_running(p) for p in pids):
+        time.sleep(0.05)
+    return {p for p in pids if _running(p)}
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    """The sweep's file, and its rows and duration uninterrupted on the serial backend."""
+    root = tmp_path_factory.mktemp("sweep")
+    toml = root / "sweep.toml"
+    toml.write_text(SWEEP)
+    start = time.perf_counter()
+    subprocess.run(_command(toml, root / "whole", "serial"), check=True, capture_output=True, timeout=600)
+    return toml, _rows(root / "whole" / "results.sqlite"), time.perf_counter() - start
+
+
+def _kill_and_resume(tmp_path, sweep, backend: str, rounds: int, tally) -> None:
+    toml, expected, window = sweep
+    if backend == "ray":
+        pytest.importorskip("ray")
+    out = tmp_path / backend
+    if backend != "serial":  # the uninterrupted duration on this backend sets the window of the kills
+        start = time.perf_counter()
+        subprocess.run(_command(toml, tmp_path / "timed", backend), check=True, capture_output=True, timeout=600)
+        window = time.perf_counter() - start
+        assert _rows(tmp_path / "timed" / "results.sqlite") == expected  # the same rows as the serial backend
+        tally(f"rows compared, {backend} against serial", len(expected))
+    moments = random.Random(int(os.environ.get("DPEFE_FAULT_SEED", "0")))
+    for _round in range(rounds):
+        proc = subprocess.Popen(_command(toml, out, backend), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(moments.uniform(0.0, window))
+        family = _descendants(proc.pid)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        _consistent(out / "results.sqlite")
+        if backend == "process":  # the workers notice their parent is gone and exit
+            assert _wait_gone(family, 10) == set()
+            tally("worker processes that exited with their SIGKILLed parent", len(family))
+        tally(f"SIGKILLs injected, {backend}")
+    subprocess.run(_command(toml, out, backend), check=True, capture_output=True, timeout=600)
+    assert _rows(out / "results.sqlite") == expected  # complete, identical, nothing twice (the key is unique)
+    tally(f"rows compared after kills and a resume, {backend}", len(expected))
+
+
+@pytest.mark.parametrize("backend", ["serial", "process"])
+def test_a_sweep_killed_once_and_resumed_gives_the_uninterrupted_rows(tmp_path, sweep, backend, tally):
+    _kill_and_resume(tmp_path, sweep, backend, rounds=1, tally=tally)
+
+
+@pytest.mark.faults
+@pytest.mark.parametrize("backend", ["serial", "process", "ray"])
+def test_a_sweep_killed_at_random_moments_and_resumed_gives_the_uninterrupted_rows(tmp_path, sweep, backend, tally):
+    _kill_and_resume(tmp_path, sweep, backend, rounds=int(os.environ.get("DPEFE_FAULT_ROUNDS", "3")), tally=tally)
+
+
+def test_sigterm_stops_the_command_and_its_workers_in_one_line(tmp_path, sweep):
+    toml, _, _ = sweep
+    proc = subprocess.Popen(
+        [*_command(toml, tmp_path, "process"), "--set", "episodes=40"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.time() + 60
+    while len(_descendants(proc.pid)) < 3 and time.time() < deadline:  # the pool's workers have started
+        time.sleep(0.05)
+    family = _descendants(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    err = proc.communicate(timeout=60)[1].strip().splitlines()
+    assert proc.returncode == 143 and len(err) == 1 and err[0].startswith("dpefe: terminated"), err
+    assert _wait_gone(family, 10) == set()
+    _consistent(tmp_path / "results.sqlite")
+
+
+def test_a_ray_worker_killed_mid_task_is_retried_and_its_runs_written_once(tmp_path, tally):
+    pytest.importorskip("ray")
+    from dpefe import Experiment
+    from dpefe._src.experiments.orchestration import run_experiment
+    from dpefe._src.experiments.store import ResultsStore
+
+    experiment = Experiment(name="retry", agents=("random",), env="maze-21x21", seeds=2, episodes=6, batch_size=2)
+    whole = ResultsStore(tmp_path / "serial")
+    run_experiment(experiment, whole, backend="serial")
+    killed = []
+
+    def kill_a_worker(n: int) -> None:  # progress arrives while the task runs: kill its worker once
+        if killed:
+            return
+        for pid in _ray_task_workers():
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    from dpefe._src.experiments.backends import Progress
+
+    store = ResultsStore(tmp_path / "ray")
+    run_experiment(experiment, store, backend="ray", workers=1, progress=Progress(episodes=kill_a_worker))
+    assert killed, "no Ray worker was found running the task"
+    assert _rows(store.path) == _rows(whole.path)
+    runs = store.runs("retry")
+    assert len(runs) == 2 and {r["status"] for r in runs} == {"finished"}
+    tally("Ray workers killed mid-task and retried", len(killed))
+
+
+def _ray_task_workers() -> list[int]:
+    """The pids of Ray worker processes executing a batch (their title names the task)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    title = f.read()
+            except OSError:
+                continue
+            if title.startswith(b"ray::_ray_work"):
+                found.append(int(entry))
+    return found
