@@ -71,8 +71,12 @@ class ActiveInferenceConfig(AgentConfig):
             refreshes since the last change, by more than this (default 1e-3; 0: any move). A change of ``C``
             always counts.
         belief_tolerance: belief entries at or below this are set to 0 (sparse engine) or left out of
-            predictions and count updates (dense engine), so a step costs ``O(support)`` not ``O(S)``; counts and
-            beliefs then differ from exact arithmetic by at most about ``S`` times this (default 1e-12; 0: exact).
+            predictions and count updates (dense engine), so a step costs ``O(support)`` not ``O(S)`` (default
+            1e-12; 0: exact). With ``m = S * belief_tolerance``, the L1 distance to exact arithmetic obeys
+            ``eps_t <= 2 max(l) (delta_t + m) / Z + 2 m``: ``l`` the floored likelihood row of the observation,
+            ``Z`` its evidence under the exact prediction, ``delta_t`` the distance of the two predictions (at most
+            ``eps_{t-1}`` for a known ``B``). An observation the prediction explains keeps it at the order of
+            ``m``; a surprising one (small ``Z``) can amplify it to the whole belief (docs/agents.md).
         alpha: action precision, ``P(u) = softmax(log E - alpha * G(u))`` (the paper's footnote to eq. 31).
         engine: ``"auto"`` (default: compiled kernels on sparse tables when the model allows it), ``"sparse"``
             or ``"dense"`` (numpy on dense arrays, ``S * S * U`` numbers per run).
