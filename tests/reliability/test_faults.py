@@ -148,8 +148,20 @@ def test_the_published_dense_prior_is_refused_before_it_is_allocated():
     assert info.value.field == "num_states" and "dense random prior" in str(info.value)
 
 
-@pytest.mark.parametrize("delay", [0.1, 0.25, 0.5])
-def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
+def _importing_numpy(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/maps") as f:
+            return "_multiarray_umath" in f.read()
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.1, 0.25, 0.5, 1.0])
+@pytest.mark.parametrize("group", [False, True], ids=["the-command", "its-process-group"])
+def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay, group):
+    """A Ctrl-C sent to the command, or by a terminal to its whole process group (workers included, perhaps while
+    they import), ``delay`` seconds after the command began importing numpy (before that, Python itself is
+    starting, and no code of the command runs yet), ends in one line with status 130."""
     import signal
     import subprocess
     import sys
@@ -158,9 +170,18 @@ def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
     script = "import sys, dpefe_cli; sys.exit(dpefe_cli.main())"
     argv = ["run", "--agent", "random", "--seeds", "2", "--episodes", "50", "--out", str(tmp_path), "--quiet"]
     process = subprocess.Popen(
-        [sys.executable, "-c", script, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
-    )
+        [sys.executable, "-c", script, *argv, "--env", "maze-21x21"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=group,
+    )  # fmt: skip
+    deadline = time.time() + 30
+    while not _importing_numpy(process.pid) and process.poll() is None and time.time() < deadline:
+        time.sleep(0.002)
     time.sleep(delay)
-    process.send_signal(signal.SIGINT)
+    sent = time.perf_counter()
+    if group:
+        os.killpg(process.pid, signal.SIGINT)
+    else:
+        process.send_signal(signal.SIGINT)
     err = process.communicate(timeout=60)[1].strip().splitlines()
-    assert process.returncode == 130 and len(err) == 1 and err[0].startswith("dpefe: interrupted")
+    assert process.returncode == 130 and len(err) == 1 and err[0].startswith("dpefe: interrupted"), err
+    assert time.perf_counter() - sent < 5  # the workers were stopped, not waited for

@@ -152,9 +152,11 @@ def test_sigterm_stops_the_command_and_its_workers_in_one_line(tmp_path, sweep):
     while len(_descendants(proc.pid)) < 3 and time.time() < deadline:  # the pool's workers have started
         time.sleep(0.05)
     family = _descendants(proc.pid)
+    sent = time.perf_counter()
     proc.send_signal(signal.SIGTERM)
     err = proc.communicate(timeout=60)[1].strip().splitlines()
     assert proc.returncode == 143 and len(err) == 1 and err[0].startswith("dpefe: terminated"), err
+    assert time.perf_counter() - sent < 5  # the workers were stopped, not waited for
     assert _wait_gone(family, 10) == set()
     _consistent(tmp_path / "results.sqlite")
 

@@ -407,9 +407,8 @@ def _print_summary(summaries) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dpefe`` console script; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
+    try:  # a Ctrl-C while the parser is built is an interrupt like any other
+        args = build_parser().parse_args(argv)
         with _sigterm_unwinds():
             return args.handler(args)
     except InputError as exc:
