@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from dpefe import load_maze
+from dpefe import ConfigError, load_maze
 from dpefe._src.experiments import figures
 from dpefe._src.experiments.catalogue import COMPLEXITY, paper_experiments
 from dpefe._src.experiments.orchestration import run_experiment
@@ -207,7 +207,7 @@ def test_a_failed_save_leaves_the_previous_figure_and_no_temporary_file(tmp_path
         raise OSError("disk full")
 
     monkeypatch.setattr(Figure, "savefig", broken)
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(ConfigError, match=r"^out: cannot write .*old\.png \(disk full\)"):  # one line, no traceback
         figures._save(Figure(), tmp_path, "old")
     assert (tmp_path / "old.png").read_bytes() == b"previous"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old.png"]

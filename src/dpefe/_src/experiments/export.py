@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import csv
-import os
 from pathlib import Path
 
+from .files import replacing
 from .store import ResultsStore
 from .summary import summarise
 
@@ -18,25 +18,25 @@ EPISODE_COLUMNS = (
 SUMMARY_COLUMNS = ("experiment", "agent", "episode", "seeds", "mean_score", "se_score", "mean_steps", "goal_rate")
 
 
-def _write_atomically(path: Path, header: tuple[str, ...], rows) -> None:  # noqa: ANN001 - rows: iterable of rows
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
+def _write_csv(path: Path, header: tuple[str, ...], rows) -> None:  # noqa: ANN001 - rows: iterable of rows
+    with open(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(header)
         writer.writerows(rows)
-    os.replace(tmp, path)
 
 
 def export_csv(store: ResultsStore, path: str | Path, *, experiment: str | None = None) -> tuple[Path, Path]:
     """Write the episodes of ``store`` (of one ``experiment``, or all) to ``path`` and their summary (one row per
     experiment, agent and episode, episodes counted from 1) beside it as ``<stem>-summary.csv``.
 
+    Both are written under temporary names and renamed into place once both are complete: a full disk raises one
+    ``ConfigError`` and leaves the files there before as they were.
+
     Returns:
         The two paths written.
     """
     path = Path(path)
     summary_path = path.with_name(f"{path.stem}-summary{path.suffix or '.csv'}")
-    _write_atomically(path, EPISODE_COLUMNS, store.episodes(experiment))
     names = [experiment] if experiment is not None else store.experiments()
     rows = []
     for name in names:
@@ -45,5 +45,8 @@ def export_csv(store: ResultsStore, path: str | Path, *, experiment: str | None 
                 rows.append(
                     (name, s.agent, e + 1, s.seeds, s.mean_score[e], s.se_score[e], s.mean_steps[e], s.goal_rate[e])
                 )
-    _write_atomically(summary_path, SUMMARY_COLUMNS, rows)
+    with replacing(path, field="csv") as tmp:
+        _write_csv(tmp, EPISODE_COLUMNS, store.episodes(experiment))
+        with replacing(summary_path, field="csv") as summary_tmp:  # inside: an error names the file that failed
+            _write_csv(summary_tmp, SUMMARY_COLUMNS, rows)
     return path, summary_path

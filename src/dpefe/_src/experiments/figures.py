@@ -12,9 +12,7 @@ by the functions only, so that ``import dpefe`` does not load it.
 
 from __future__ import annotations
 
-import os
 import re
-import secrets
 from collections.abc import Iterable, Mapping
 from contextlib import AbstractContextManager
 from pathlib import Path
@@ -22,7 +20,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..errors import ConfigError
 from .catalogue import COMPLEXITY
+from .files import replacing
 from .store import ResultsStore
 from .summary import AgentSummary, summarise
 
@@ -116,18 +116,17 @@ def _new_figure(width: float, height: float, **kwargs: Any) -> Figure:
 
 def _save(fig: Figure, out_dir: str | Path, stem: str) -> list[Path]:
     """Write ``fig`` as ``stem.png`` (150 dpi) and ``stem.svg`` into ``out_dir``, each atomically (a temporary
-    name of its own in the same directory, then renamed), with the permissions of a file made there (umask)."""
+    name of its own in the same directory, then renamed), with the permissions of a file made there (umask); a
+    full disk raises one ``ConfigError`` and leaves the figure there before as it was."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("out", f"cannot create the figures directory {out}: {exc.strerror or exc}") from None
     paths = []
     for fmt in ("png", "svg"):
-        tmp = out / f".{stem}.{fmt}.{os.getpid()}-{secrets.token_hex(4)}.part"
-        try:
+        with replacing(out / f"{stem}.{fmt}", field="out") as tmp:
             fig.savefig(tmp, format=fmt, dpi=150, metadata={"Date": None} if fmt == "svg" else None)
-            os.replace(tmp, out / f"{stem}.{fmt}")
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
         paths.append(out / f"{stem}.{fmt}")
     return paths
 

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..version import __version__
+from .files import replacing
 from .store import ResultsStore
 from .summary import AgentSummary, summarise
 
@@ -190,7 +191,8 @@ def _maze_settings(name: str, c: dict) -> str:
 
 
 def write_report(store: ResultsStore, path: str | Path, figures: Mapping[str, Sequence[Path]], *, title: str) -> Path:
-    """Write the report to ``path`` (atomically) and return it; ``figures`` are the PNG/SVG paths by figure."""
+    """Write the report to ``path`` (atomically: a full disk raises one ``ConfigError`` and leaves the report there
+    before as it was) and return it; ``figures`` are the PNG/SVG paths by figure."""
     path = Path(path)
     pngs = [p for paths in figures.values() for p in paths if Path(p).suffix == ".png"]
     verdict = {True: "**held**", False: "**not held**", None: "not measured"}
@@ -211,7 +213,6 @@ def write_report(store: ResultsStore, path: str | Path, figures: Mapping[str, Se
         rel = os.path.relpath(png, path.parent)
         parts += [f"![{Path(png).stem}]({rel})", ""]
     parts += ["## Settings", "", *_settings(store), ""]
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(parts))
-    os.replace(tmp, path)
+    with replacing(path, field="out") as tmp:
+        tmp.write_text("\n".join(parts))
     return path
