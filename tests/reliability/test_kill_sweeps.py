@@ -203,3 +203,13 @@ def _ray_task_workers() -> list[int]:
             if title.startswith(b"ray::_ray_work"):
                 found.append(int(entry))
     return found
+
+
+@pytest.mark.parametrize("workers", [1, 3])
+def test_the_rows_do_not_depend_on_the_number_of_processes(tmp_path, sweep, workers, tally):
+    toml, expected, _ = sweep
+    argv = _command(toml, tmp_path, "process")
+    argv[argv.index("--workers") + 1] = str(workers)
+    subprocess.run(argv, check=True, capture_output=True, timeout=600)
+    assert _rows(tmp_path / "results.sqlite") == expected
+    tally(f"rows compared, {workers} worker process(es) against serial", len(expected))
