@@ -43,6 +43,20 @@ def _rows(path) -> list:
         return db.execute("SELECT * FROM episodes ORDER BY experiment, agent, seed, episode").fetchall()
 
 
+def _rows_if_any(path) -> list:
+    """The rows of the store at ``path``, opened read-only (so that it is not created), or [] without one."""
+    try:
+        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=30)
+    except sqlite3.OperationalError:
+        return []
+    try:
+        return db.execute("SELECT * FROM episodes").fetchall()
+    except sqlite3.OperationalError:  # its tables not made yet
+        return []
+    finally:
+        db.close()
+
+
 def _consistent(path) -> None:
     """No run is partly written and no episode belongs to a run that is not finished."""
     if not path.exists():
@@ -117,8 +131,9 @@ def _kill_and_resume(tmp_path, sweep, backend: str, rounds: int, tally) -> None:
     moments = random.Random(int(os.environ.get("DPEFE_FAULT_SEED", "0")))
     for _round in range(rounds):
         proc = subprocess.Popen(_command(toml, out, backend), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(moments.uniform(0.0, window))
+        time.sleep(moments.uniform(0.0, window / 2))  # within the first half: most rounds leave work for the next
         family = _descendants(proc.pid)
+        unfinished = proc.poll() is None and len(_rows_if_any(out / "results.sqlite")) < len(expected)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         _consistent(out / "results.sqlite")
@@ -126,6 +141,7 @@ def _kill_and_resume(tmp_path, sweep, backend: str, rounds: int, tally) -> None:
             assert _wait_gone(family, 10) == set()
             tally("worker processes that exited with their SIGKILLed parent", len(family))
         tally(f"SIGKILLs injected, {backend}")
+        tally(f"SIGKILLs that landed while runs were left to do, {backend}", int(unfinished))
     subprocess.run(_command(toml, out, backend), check=True, capture_output=True, timeout=600)
     assert _rows(out / "results.sqlite") == expected  # complete, identical, nothing twice (the key is unique)
     tally(f"rows compared after kills and a resume, {backend}", len(expected))
