@@ -168,15 +168,16 @@ def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay, group):
     import time
 
     script = "import sys, dpefe_cli; sys.exit(dpefe_cli.main())"
-    argv = ["run", "--agent", "random", "--seeds", "2", "--episodes", "50", "--out", str(tmp_path), "--quiet"]
-    process = subprocess.Popen(
-        [sys.executable, "-c", script, *argv, "--env", "maze-21x21"],
+    argv = ["run", "--agent", "random", "--seeds", "4", "--episodes", "50", "--out", str(tmp_path), "--quiet"]
+    process = subprocess.Popen(  # a run of about a minute: it is still running when the signal comes
+        [sys.executable, "-c", script, *argv, "--env", "maze-31x31"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=group,
     )  # fmt: skip
     deadline = time.time() + 30
     while not _importing_numpy(process.pid) and process.poll() is None and time.time() < deadline:
         time.sleep(0.002)
     time.sleep(delay)
+    assert process.poll() is None, "the command ended before the signal"
     sent = time.perf_counter()
     if group:
         os.killpg(process.pid, signal.SIGINT)
