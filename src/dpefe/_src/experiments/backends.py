@@ -146,8 +146,6 @@ def _init_worker(queue, parent: int) -> None:  # noqa: ANN001 - a multiprocessin
     global _worker_queue
     _worker_queue = queue
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "pthread_sigmask"):  # born with the signals the parent held while spawning it blocked
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     threading.Thread(target=_exit_with_parent, args=(parent,), name="dpefe-parent-watch", daemon=True).start()
     import numba
 
@@ -215,23 +213,26 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
 
 @contextlib.contextmanager
 def _interrupt_deferred() -> Iterator[None]:
-    """While workers are spawned: hold a Ctrl-C (SIGINT) or SIGTERM that arrives for this process until the end
-    of the block, then let its handler raise; and have SIGINT ignored by the children born inside, from their
-    first instruction (an ignored signal stays ignored across ``exec``), so that a Ctrl-C sent to the whole
-    process group by a terminal cannot interrupt a worker while it imports. The children inherit the blocked
-    mask too, until :func:`_init_worker` unblocks it, so that the SIGTERM that stops them is delivered. In the
-    main thread only; elsewhere a no-op."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+    """Hold a Ctrl-C (SIGINT), or a SIGTERM that a Python handler would raise on, that arrives inside the block
+    until its end, then raise it (in the main thread; elsewhere a no-op).
+
+    The signals are caught and recorded, not blocked or ignored: numpy's BLAS threads do not block them, so a
+    signal ignored here for the children's sake would be delivered to one of those threads and lost.
+    """
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = {signal.SIGINT, signal.SIGTERM}
-    mask = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)  # a blocked signal stays pending (Linux), not dropped
+    caught: list[int] = []
+    held = [s for s in (signal.SIGINT, signal.SIGTERM) if callable(signal.getsignal(s))]
+    previous = {s: signal.signal(s, lambda number, frame: caught.append(number)) for s in held}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, handler)
-        signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # a held signal is delivered here, and its handler raises
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    if caught:
+        previous[caught[0]](caught[0], None)
+        raise KeyboardInterrupt  # the previous handler returned (it did not raise)
 
 
 def _stop_workers(pool) -> None:  # noqa: ANN001 - a ProcessPoolExecutor
