@@ -1,5 +1,8 @@
 """The ``dpefe`` console script's entry point, outside the package: a Ctrl-C that lands while ``dpefe`` is still
-importing ends with the same one line and exit status 130 as one that lands later (see ``dpefe._src.cli``)."""
+importing ends with the same one line and exit status 130 as one that lands later (see ``dpefe._src.cli``).
+
+Also the first code a local pool worker runs (:func:`start_worker`), for the same reason: it imports nothing
+heavy, so the worker ignores a terminal's Ctrl-C before it starts importing ``dpefe``."""
 
 from __future__ import annotations
 
@@ -23,3 +26,13 @@ def main() -> int:
         print("dpefe: interrupted before anything ran", file=sys.stderr)
         return 130
     return run()
+
+
+def start_worker(initializer: str, *args: object) -> None:
+    """A pool worker's initialiser: ignore SIGINT (the parent stops the workers), then import the real
+    initialiser ``"module:function"`` and call it with ``args``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    import importlib
+
+    module, name = initializer.split(":")
+    getattr(importlib.import_module(module), name)(*args)

@@ -180,13 +180,15 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+    from dpefe_cli import start_worker
+
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
     pool = ProcessPoolExecutor(
         max_workers=min(workers, len(batches)),
         mp_context=context,
-        initializer=_init_worker,
-        initargs=(queue, os.getpid()),
+        initializer=start_worker,  # ignores a terminal's Ctrl-C before the worker imports this package
+        initargs=(f"{__name__}:_init_worker", queue, os.getpid()),
     )
     pending: dict = {}
     try:
