@@ -170,9 +170,12 @@ def test_ctrl_c_at_any_moment_ends_in_one_line(tmp_path, delay):
 
     script = "import sys, dpefe_cli; sys.exit(dpefe_cli.main())"
     argv = ["run", "--agent", "random", "--seeds", "4", "--episodes", "50", "--out", str(tmp_path), "--quiet"]
-    process = subprocess.Popen(  # a run of about a minute: it is still running when the signal comes
+    # A run of about a minute, still running when the signal comes; SIGINT at its default, as a terminal starts
+    # a command, even when these tests run in the background (which starts them with SIGINT ignored).
+    process = subprocess.Popen(
         [sys.executable, "-c", script, *argv, "--env", "maze-31x31"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     deadline = time.time() + 30
     while not _importing_numpy(process.pid) and process.poll() is None and time.time() < deadline:
