@@ -138,14 +138,11 @@ _worker_queue = None
 
 
 def _init_worker(queue, parent: int) -> None:  # noqa: ANN001 - a multiprocessing queue
-    """A worker: its progress queue, one numba thread, Ctrl-C left to the parent (which stops the workers), and
-    an exit as soon as the parent ``parent`` (a pid) is gone, e.g. killed with SIGKILL, rather than stepping its
-    batch on for hours with nobody to take the result."""
-    import signal
-
+    """A worker (called by ``dpefe_cli.start_worker``, which has already left Ctrl-C to the parent): its progress
+    queue, one numba thread, and an exit as soon as the parent ``parent`` (a pid) is gone, e.g. killed with
+    SIGKILL, rather than stepping its batch on for hours with nobody to take the result."""
     global _worker_queue
     _worker_queue = queue
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_exit_with_parent, args=(parent,), name="dpefe-parent-watch", daemon=True).start()
     import numba
 
