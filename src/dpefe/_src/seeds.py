@@ -128,6 +128,17 @@ class UniformStreams:
             self._buffer[r] = self._generators[r].random(self._block)
             self._next[r] = 0
 
+    @property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(buffer [N, block], next [N])``: the drawn-ahead numbers and each row's next one, for compiled code
+        that takes numbers itself (it must advance ``next`` and leave a row that runs short to :meth:`refill`)."""
+        return self._buffer, self._next
+
+    def refill(self, rows: np.ndarray) -> None:
+        """Draw a full block ahead for ``rows``, keeping their unused numbers first (the stream is unchanged)."""
+        for r in np.asarray(rows, dtype=np.intp).reshape(-1):
+            self._refill(int(r))
+
     def _refill(self, r: int) -> None:
         """Row ``r`` keeps its unused numbers and draws the rest of a block after them."""
         rest = self._buffer[r, self._next[r] :]

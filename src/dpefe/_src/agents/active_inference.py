@@ -355,5 +355,10 @@ class ActiveInferenceAgent(Agent):
     def _softmax_actions(self, efe: np.ndarray, alpha: np.ndarray | None = None) -> np.ndarray:
         """``softmax(log E - alpha * G)`` for ``G [k, U]`` (eq. 31 with the action precision ``alpha``, one
         per row or the config's)."""
-        scale = self.config.alpha if alpha is None else alpha[:, None]
-        return softmax(self.log_E - scale * efe, axis=-1)
+        from ..kernels.actions import action_softmax  # numba is imported on first use
+
+        efe = np.ascontiguousarray(efe, dtype=float)
+        scale = np.full(efe.shape[0], float(self.config.alpha)) if alpha is None else np.asarray(alpha, dtype=float)
+        out = np.empty_like(efe)
+        action_softmax(self.log_E, scale, efe, out)
+        return out

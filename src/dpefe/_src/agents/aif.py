@@ -169,7 +169,8 @@ class AIFT1Agent(ActiveInferenceAgent):
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
         cfg = self.config
-        efe = self.engine.one_step_efe(rows, self.log_preferences(rows), cfg.ambiguity, cfg.novelty)
+        normalise = cfg.preference_map is PreferenceMap.NORMALISE  # log C = log c, taken in the kernel
+        efe = self.engine.one_step_efe(rows, self.c, cfg.ambiguity, cfg.novelty, log_of_c=normalise)
         if cfg.initial_alpha is None:
             return self._softmax_actions(efe)
         alpha = np.where(self.t[rows] < cfg.initial_alpha_steps, cfg.initial_alpha, cfg.alpha)

@@ -127,7 +127,7 @@ class QLearningAgent(Agent):
         self._kernels = tabular
         self.Q = np.full((self.num_runs, self.num_obs, self.num_actions), self.config.initial_q)
         self.obs = np.zeros(self.num_runs, dtype=np.intp)
-        self._no_draws = np.zeros((0, 0))
+        self._no_draws = np.zeros((self.num_runs, 0))
         self._no_model = (
             np.zeros((0, 1, 1), dtype=np.intp), np.zeros((0, 1, 1)), np.zeros((0, 1, 1), dtype=bool),
             np.zeros((0, 1), dtype=np.intp), np.zeros(0, dtype=np.intp),
@@ -170,7 +170,7 @@ class QLearningAgent(Agent):
         return self._no_model
 
     def _replay_draws(self, rows: np.ndarray) -> np.ndarray:
-        return self._no_draws
+        return self._no_draws[: rows.size]
 
 
 class DynaQAgent(QLearningAgent):

@@ -163,15 +163,20 @@ class SparseEngine:
         self.model.assign(rows, self.counts.select(rows))
         return change
 
-    def one_step_efe(self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool, novelty: float = 0.0) -> np.ndarray:
+    def one_step_efe(
+        self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool, novelty: float = 0.0, *, log_of_c: bool = False
+    ) -> np.ndarray:
         """``G [k, U]``: risk plus ambiguity of each action's predicted belief, minus ``novelty`` times the novelty
-        of a learned ``B``; ``log_c [N, O]`` (every run)."""
+        of a learned ``B``; ``log_c [N, O]`` (every run), or with ``log_of_c`` the positive values whose logarithms
+        are the log-preferences."""
         out = np.empty((rows.size, self.model.cols[1]))
         lik = self.likelihood
         lc = np.ascontiguousarray(log_c, dtype=float)
         eta = float(novelty) if self.counts is not None else 0.0
         table, threads = self._arrays(self.model), self._threads()
-        self._k.one_step_efe(rows, self.belief, table, lc, lik.kind, lik.csc, lik.h, ambiguity, eta, threads, out)
+        self._k.one_step_efe(
+            rows, self.belief, table, lc, log_of_c, lik.kind, lik.csc, lik.h, ambiguity, eta, threads, out
+        )
         return out
 
     def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:
@@ -333,11 +338,13 @@ class DenseEngine:
             self.a_total[rows] = _column_totals(self.a[rows], -2)
         return change
 
-    def one_step_efe(self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool, novelty: float = 0.0) -> np.ndarray:
+    def one_step_efe(
+        self, rows: np.ndarray, log_c: np.ndarray, ambiguity: bool, novelty: float = 0.0, *, log_of_c: bool = False
+    ) -> np.ndarray:
         qs_next = predict_all_actions(self.B, self.qs[rows], models=rows, tol=self.tol)  # [k, U, S]
         A = self.A[rows] if self.A.ndim == 3 else self.A
         h = entropy(A, axis=-2) if ambiguity else None
-        G = state_efe(qs_next, A, log_c[rows], h_A=h)
+        G = state_efe(qs_next, A, np.log(log_c[rows]) if log_of_c else log_c[rows], h_A=h)
         if novelty > 0:
             G = G - novelty * self._one_step_novelty(rows, qs_next)
         return G

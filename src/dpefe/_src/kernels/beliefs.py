@@ -37,7 +37,17 @@ from ..maths import LOG_FLOOR
 from .efe import preference_sums, state_efe
 from .novelty import digamma, entry_weight
 
-__all__ = ["observe", "reset", "one_step_efe", "plan_efe", "table_change"]
+__all__ = [
+    "observe",
+    "observe_one",
+    "observe_scratch",
+    "reset",
+    "one_step_efe",
+    "one_step_one",
+    "one_step_scratch",
+    "plan_efe",
+    "table_change",
+]
 
 
 @njit(cache=True, inline="always")
@@ -178,50 +188,68 @@ def observe(rows, actions, obs, todo, belief, model, learn, counts, lr, a_kind, 
 @njit(cache=True)
 def _observe_rows(rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change):  # noqa: E501  # pragma: no cover
     """:func:`observe` for ``todo[lo:hi]``; ``(-1, 0)`` when done, else ``(position in todo, slots needed)``."""
-    qs, supp, nsupp, bg = belief
-    S = qs.shape[1]
-    shared = model[0].shape[0] == 1
-    acc = np.zeros(S)
-    post = np.zeros(S)
-    aval = np.zeros(S)
-    mark = np.zeros(S, dtype=np.int8)
-    touched = np.zeros(S, dtype=np.int64)
-    post_states = np.zeros(S, dtype=np.int64)
-    post_vals = np.zeros(S)
-    inc = np.zeros(counts[3].shape[-1] + S)
+    scratch = observe_scratch(belief[0].shape[1], counts[3].shape[-1])
     for p in range(lo, hi):
         i = todo[p]
-        n, u, o = rows[i], actions[i], obs[i]
-        bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, 0 if shared else n, acc, mark, touched)
-        nt, post_bg = _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol)
-        keep = 0
-        mass = (S - nt) * post_bg
-        for j in range(nt):
-            t = touched[j]
-            v = post[t] if post[t] > tol else 0.0
-            if post_bg > 0.0 or v > 0.0:  # with a background, a candidate set to 0 must be listed
-                post_states[keep] = t
-                post_vals[keep] = v
-                mass += v
-                keep += 1
-            acc[t] = 0.0
-            aval[t] = 0.0
-            mark[t] = 0
-        for j in range(keep):  # the entries set to 0 leave their mass to the others
-            post_vals[j] /= mass
-        post_bg /= mass
-        change[i] = 0.0
-        if learn:
-            width = _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states)
-            if width > counts[3].shape[-1]:
-                return p, width
-            dense = bg[n] > 0.0
-            for m in range(S if dense else nsupp[n]):
-                s = m if dense else supp[n, m]
-                c = _learn_column(counts, n, s, u, lr * qs[n, s], post_bg, keep, post_states, post_vals, S, inc)
-                change[i] = max(change[i], c)
-        _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
+        width, change[i] = observe_one(
+            rows[i], actions[i], obs[i], belief, model, learn, counts, lr, a_kind, a_rows, tol, scratch
+        )
+        if width > 0:
+            return p, width
     return -1, 0
+
+
+@njit(cache=True)
+def observe_scratch(S, width):  # pragma: no cover - compiled
+    """The scratch arrays of :func:`observe_one` for ``S`` states and tables of ``width`` slots (left zero)."""
+    return (
+        np.zeros(S), np.zeros(S), np.zeros(S), np.zeros(S, dtype=np.int8), np.zeros(S, dtype=np.int64),
+        np.zeros(S, dtype=np.int64), np.zeros(S), np.zeros(width + S),
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def observe_one(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, scratch):  # noqa: E501  # pragma: no cover
+    """Perception and learning of run ``n`` after action ``u`` and observation ``o`` (:func:`observe`).
+
+    Returns ``(0, change)`` with the largest change of a mean, or ``(slots needed, 0)`` when the count update
+    needs more slots per column than ``counts`` has (nothing is changed then). ``scratch`` from
+    :func:`observe_scratch` (for at least the table's width).
+    """
+    qs, supp, nsupp, bg = belief
+    S = qs.shape[1]
+    acc, post, aval, mark, touched, post_states, post_vals, inc = scratch
+    r = 0 if model[0].shape[0] == 1 else n
+    bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, r, acc, mark, touched)
+    nt, post_bg = _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol)
+    keep = 0
+    mass = (S - nt) * post_bg
+    for j in range(nt):
+        t = touched[j]
+        v = post[t] if post[t] > tol else 0.0
+        if post_bg > 0.0 or v > 0.0:  # with a background, a candidate set to 0 must be listed
+            post_states[keep] = t
+            post_vals[keep] = v
+            mass += v
+            keep += 1
+        acc[t] = 0.0
+        aval[t] = 0.0
+        mark[t] = 0
+    for j in range(keep):  # the entries set to 0 leave their mass to the others
+        post_vals[j] /= mass
+    post_bg /= mass
+    change = 0.0
+    if learn:
+        width = _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states)
+        if width > counts[3].shape[-1]:
+            return width, 0.0
+        dense = bg[n] > 0.0
+        for m in range(S if dense else nsupp[n]):
+            s = m if dense else supp[n, m]
+            c = _learn_column(counts, n, s, u, lr * qs[n, s], post_bg, keep, post_states, post_vals, S, inc)
+            change = max(change, c)
+    _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
+    return 0, change
 
 
 @njit(cache=True, inline="always")
@@ -256,57 +284,64 @@ def _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
 
 
 @njit(cache=True, parallel=True)
-def one_step_efe(rows, belief, model, lc, a_kind, a_csc, h, with_ambiguity, novelty, threads, out):  # noqa: E501  # pragma: no cover
+def one_step_efe(rows, belief, model, lc, log_of_c, a_kind, a_csc, h, with_ambiguity, novelty, threads, out):  # noqa: E501  # pragma: no cover
     """``out[i, u] = risk + ambiguity - novelty * novelty_B`` of ``B[:, :, u] @ qs[rows[i]]`` (AIF, T = 1; eq. 16
     at T = 1).
 
-    ``lc [N, O]`` log-preferences of every run (constants per run shift every action alike); ``a_csc`` as in
+    ``lc [N, O]`` log-preferences of every run (constants per run shift every action alike), or with
+    ``log_of_c`` positive values whose logarithms they are; ``a_csc`` as in
     :func:`dpefe._src.kernels.plan.immediate_efe`; ``h = H(A)`` ``[S]``; ``novelty`` the weight of the novelty
     of ``B`` (:func:`_transition_novelty`; ``model`` then holds Dirichlet counts), 0 for none. The rows are
     split into ``threads`` chunks, computed in parallel.
     """
     chunks = max(1, min(rows.size, threads))
+    sum_h = h.sum()
     for c in prange(chunks):
-        _one_step_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, belief, model, lc, a_kind, a_csc,
-                       h, with_ambiguity, novelty, out)  # fmt: skip
+        scratch = one_step_scratch(belief[0].shape[1], lc.shape[1])
+        for i in range(c * rows.size // chunks, (c + 1) * rows.size // chunks):
+            one_step_one(rows[i], belief, model, lc, log_of_c, a_kind, a_csc, h, sum_h, with_ambiguity, novelty,
+                         scratch, out[i])  # fmt: skip
 
 
 @njit(cache=True)
-def _one_step_rows(rows, lo, hi, belief, model, lc, a_kind, a_csc, h, with_ambiguity, novelty, out):  # noqa: E501  # pragma: no cover
+def one_step_scratch(S, O):  # pragma: no cover - compiled
+    """The scratch arrays of :func:`one_step_one` for ``S`` states and ``O`` outcomes (left zero)."""
+    return (
+        np.zeros(S), np.zeros(S, dtype=np.int8), np.zeros(S, dtype=np.int64), np.zeros(S), np.zeros(S),
+        np.zeros(O), np.zeros(O, dtype=np.int8), np.zeros(O, dtype=np.int64), np.zeros(O),
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def one_step_one(n, belief, model, lc, log_of_c, a_kind, a_csc, h, sum_h, with_ambiguity, novelty, scratch, out):  # noqa: E501  # pragma: no cover
+    """:func:`one_step_efe` of run ``n`` into ``out [U]``; ``sum_h = sum(h)``; ``scratch`` from
+    :func:`one_step_scratch`."""
     qs, supp, nsupp, bg = belief
     S = qs.shape[1]
     U = model[0].shape[2]
-    shared = model[0].shape[0] == 1
-    rsum = a_csc[3]
-    O = lc.shape[1]
-    acc = np.zeros(S)
-    mark = np.zeros(S, dtype=np.int8)
-    touched = np.zeros(S, dtype=np.int64)
-    vals = np.zeros(S)
-    acc_w = np.zeros(S)
-    q = np.zeros(O)
-    omark = np.zeros(O, dtype=np.int8)
-    otouched = np.zeros(O, dtype=np.int64)
-    sum_h = h.sum()
-    for i in range(lo, hi):
-        n = rows[i]
+    r = 0 if model[0].shape[0] == 1 else n
+    acc, mark, touched, vals, acc_w, q, omark, otouched, logs = scratch
+    if log_of_c:
+        for o in range(lc.shape[1]):
+            logs[o] = math.log(lc[n, o])
+        lci = logs
+    else:
         lci = lc[n]
-        sums = preference_sums(lci, rsum, a_kind)
-        for u in range(U):
-            r = 0 if shared else n
-            bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, r, acc, mark, touched)
-            gain = 0.0
-            if novelty > 0.0:
-                gain = _transition_novelty(n, u, qs, supp, nsupp, bg, model, r, bgp, nt, acc, touched, acc_w)
-            for j in range(nt):
-                t = touched[j]
-                vals[j] = acc[t]
-                acc[t] = 0.0
-                mark[t] = 0
-            g = state_efe(
-                bgp, touched, vals, nt, 1.0, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, omark, otouched
-            )
-            out[i, u] = g - novelty * gain
+    sums = preference_sums(lci, a_csc[3], a_kind)
+    for u in range(U):
+        bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, r, acc, mark, touched)
+        gain = 0.0
+        if novelty > 0.0:
+            gain = _transition_novelty(n, u, qs, supp, nsupp, bg, model, r, bgp, nt, acc, touched, acc_w)
+        for j in range(nt):
+            t = touched[j]
+            vals[j] = acc[t]
+            acc[t] = 0.0
+            mark[t] = 0
+        g = state_efe(
+            bgp, touched, vals, nt, 1.0, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, omark, otouched
+        )
+        out[u] = g - novelty * gain
 
 
 @njit(cache=True, inline="always")

@@ -5,41 +5,42 @@ from __future__ import annotations
 
 from numba import njit
 
-__all__ = ["epsilon_greedy", "q_learn"]
+__all__ = ["epsilon_greedy", "epsilon_greedy_one", "q_learn", "q_learn_one"]
 
 
 @njit(cache=True)
 def epsilon_greedy(Q, obs, rows, u, epsilon, random_ties, out):  # pragma: no cover - compiled
-    """``out[i]``: for run ``n = rows[i]``, a uniformly random action when ``u[i, 0] < epsilon`` (the draw,
-    rescaled to ``[0, 1)``, picks it), else the action of largest ``Q[n, obs[n]]``, ties broken by ``u[i, 1]``
-    (``random_ties``) or towards the lowest index."""
-    U = Q.shape[2]
+    """``out[i]``: for run ``n = rows[i]``, :func:`epsilon_greedy_one` of ``Q[n, obs[n]]`` with ``u[i]``."""
     for i in range(rows.size):
         n = rows[i]
-        q = Q[n, obs[n]]
-        if u[i, 0] < epsilon:
-            out[i] = min(int(u[i, 0] / max(epsilon, 1e-300) * U), U - 1)
-            continue
-        best = q[0]
-        for a in range(1, U):
-            best = max(best, q[a])
-        if not random_ties:
-            for a in range(U):
-                if q[a] == best:
-                    out[i] = a
-                    break
-            continue
-        count = 0
+        out[i] = epsilon_greedy_one(Q[n, obs[n]], u[i, 0], u[i, 1], epsilon, random_ties)
+
+
+@njit(cache=True, inline="always")
+def epsilon_greedy_one(q, u0, u1, epsilon, random_ties):  # pragma: no cover - compiled
+    """A uniformly random action when ``u0 < epsilon`` (the draw, rescaled to ``[0, 1)``, picks it), else the
+    action of largest ``q [U]``, ties broken by ``u1`` (``random_ties``) or towards the lowest index."""
+    U = q.shape[0]
+    if u0 < epsilon:
+        return min(int(u0 / max(epsilon, 1e-300) * U), U - 1)
+    best = q[0]
+    for a in range(1, U):
+        best = max(best, q[a])
+    if not random_ties:
         for a in range(U):
             if q[a] == best:
-                count += 1
-        pick = min(int(u[i, 1] * count), count - 1)
-        for a in range(U):
-            if q[a] == best:
-                if pick == 0:
-                    out[i] = a
-                    break
-                pick -= 1
+                return a
+    count = 0
+    for a in range(U):
+        if q[a] == best:
+            count += 1
+    pick = min(int(u1 * count), count - 1)
+    for a in range(U):
+        if q[a] == best:
+            if pick == 0:
+                return a
+            pick -= 1
+    return U - 1
 
 
 @njit(cache=True, inline="always")
@@ -63,22 +64,28 @@ def q_learn(Q, rows, obs, actions, rewards, next_obs, terminated, bootstrap, ste
     ``model = (next, reward, terminal, tried, num_tried)``: ``[N, O, U]`` tables (``next`` -1 when untried) and
     the pairs ``o * U + a`` in the order first tried; tables with no rows for Q-learning.
     """
+    for i in range(rows.size):
+        q_learn_one(Q, rows[i], obs[i], actions[i], rewards[i], next_obs[i], terminated[i], bootstrap, step_size,
+                    discount, model, draws[i])  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def q_learn_one(Q, n, o, a, r, nxt, terminated, bootstrap, step_size, discount, model, draws):  # noqa: E501  # pragma: no cover
+    """:func:`q_learn` of run ``n``'s transition ``(o, a, r, nxt, terminated)``, replays drawn by ``draws [n]``."""
     U = Q.shape[2]
     m_next, m_reward, m_terminal, tried, num_tried = model
-    for i in range(rows.size):
-        n, o, a = rows[i], obs[i], actions[i]
-        _update(Q, n, o, a, rewards[i], next_obs[i], terminated[i] and not bootstrap, step_size, discount)
-        if m_next.shape[0] == 0:  # Q-learning: no model
-            continue
-        if m_next[n, o, a] < 0:
-            tried[n, num_tried[n]] = o * U + a
-            num_tried[n] += 1
-        m_next[n, o, a] = next_obs[i]
-        m_reward[n, o, a] = rewards[i]
-        m_terminal[n, o, a] = terminated[i]
-        for j in range(draws.shape[1]):
-            pick = min(int(draws[i, j] * num_tried[n]), num_tried[n] - 1)
-            pair = tried[n, pick]
-            po, pa = pair // U, pair % U
-            end = m_terminal[n, po, pa] and not bootstrap
-            _update(Q, n, po, pa, m_reward[n, po, pa], m_next[n, po, pa], end, step_size, discount)
+    _update(Q, n, o, a, r, nxt, terminated and not bootstrap, step_size, discount)
+    if m_next.shape[0] == 0:  # Q-learning: no model
+        return
+    if m_next[n, o, a] < 0:
+        tried[n, num_tried[n]] = o * U + a
+        num_tried[n] += 1
+    m_next[n, o, a] = nxt
+    m_reward[n, o, a] = r
+    m_terminal[n, o, a] = terminated
+    for j in range(draws.shape[0]):
+        pick = min(int(draws[j] * num_tried[n]), num_tried[n] - 1)
+        pair = tried[n, pick]
+        po, pa = pair // U, pair % U
+        end = m_terminal[n, po, pa] and not bootstrap
+        _update(Q, n, po, pa, m_reward[n, po, pa], m_next[n, po, pa], end, step_size, discount)
