@@ -183,7 +183,7 @@ def test_a_ray_worker_killed_mid_task_is_retried_and_its_runs_written_once(tmp_p
     from dpefe._src.experiments.orchestration import run_experiment
     from dpefe._src.experiments.store import ResultsStore
 
-    experiment = Experiment(name="retry", agents=("random",), env="maze-21x21", seeds=2, episodes=6, batch_size=2)
+    experiment = Experiment(name="retry", agents=("random",), env="maze-21x21", seeds=2, episodes=300, batch_size=2)
     whole = ResultsStore(tmp_path / "serial")
     run_experiment(experiment, whole, backend="serial")
     killed = []

@@ -18,6 +18,7 @@ import numpy as np
 from ..agents.protocol import Agent
 from ..errors import ConfigError
 from ..seeds import RunSeeds
+from .rollouts import compiled_rollout
 from .store import EpisodeRow
 
 __all__ = ["run_batch", "run_seeds", "RunResult"]
@@ -51,6 +52,7 @@ def run_batch(
     on_run: Callable[[RunResult], None] | None = None,
     on_episodes: Callable[[int], None] | None = None,
     on_steps: Callable[[int], None] | None = None,
+    compiled: bool = True,
 ) -> list[RunResult]:
     """Run ``episodes`` episodes in each of the ``N`` runs of ``agent`` on the N copies of ``env``.
 
@@ -66,6 +68,8 @@ def run_batch(
         keep_preferences: put the agent's final ``C`` of each run in its result.
         on_run, on_episodes, on_steps: called with each run's result as soon as it is finished, with the number
             of episodes just finished, and about every :data:`HEARTBEAT` s with the agent-steps taken since.
+        compiled: advance the runs in a compiled rollout where the agent and the environment have one
+            (:mod:`dpefe._src.experiments.rollouts`; the same rows, faster); False: always batch steps.
     Returns the results in the order of ``seeds``.
     """
     N = len(seeds)
@@ -74,24 +78,16 @@ def run_batch(
     active = np.arange(N)
     actions = np.zeros(N, dtype=np.int64)
     heartbeat = _Heartbeat(on_steps)
+    rollout = compiled_rollout(env, agent, tally=tally, heartbeat=heartbeat, actions=actions) if compiled else None
     while active.size:
-        everyone = active.size == N
-        heartbeat.add(active.size)
-        actions[active] = agent.act(active)
-        obs, rewards, terminated, truncated, info = env.step(actions)
-        if everyone:  # no gathers: every run stepped
-            agent.observe(actions, obs, rewards, terminated, truncated, active)
-            tally.step(slice(None), rewards)
-            ended = np.flatnonzero(terminated | truncated)
+        if rollout is not None:
+            ended, outcome = rollout.advance(active)
         else:
-            agent.observe(actions[active], obs[active], rewards[active], terminated[active], truncated[active], active)
-            tally.step(active, rewards[active])
-            ended = active[terminated[active] | truncated[active]]
+            ended, outcome = _batch_step(env, agent, active, actions, tally, heartbeat)
         if ended.size == 0:
             continue
         agent.end_episode(ended)
-        success = info["success"] if "success" in info else terminated & (rewards > 0)
-        finished, again = tally.end(ended, (success, terminated, truncated), episodes)
+        finished, again = tally.end(ended, outcome, episodes)
         (on_episodes or int)(int(ended.size))
         if again.size:
             _restart(env, agent, tally, again, tell_goals)
@@ -99,6 +95,25 @@ def run_batch(
             active = np.setdiff1d(active, finished, assume_unique=True)
     heartbeat.flush()
     return tally.results()
+
+
+def _batch_step(env, agent: Agent, active: np.ndarray, actions: np.ndarray, tally: _Tally, heartbeat: _Heartbeat):  # noqa: ANN001, ANN202
+    """One step of every run of ``active``: ``(runs whose episode ended, (success, terminated, truncated) [N])``."""
+    heartbeat.add(active.size)
+    actions[active] = agent.act(active)
+    obs, rewards, terminated, truncated, info = env.step(actions)
+    if active.size == actions.size:  # no gathers: every run stepped
+        agent.observe(actions, obs, rewards, terminated, truncated, active)
+        tally.step(slice(None), rewards)
+        ended = np.flatnonzero(terminated | truncated)
+    else:
+        agent.observe(actions[active], obs[active], rewards[active], terminated[active], truncated[active], active)
+        tally.step(active, rewards[active])
+        ended = active[terminated[active] | truncated[active]]
+    if ended.size == 0:
+        return ended, ()
+    success = info["success"] if "success" in info else terminated & (rewards > 0)
+    return ended, (success, terminated, truncated)
 
 
 def _start(env, agent: Agent, env_seeds: Sequence[int], tell_goals: bool):  # noqa: ANN001, ANN202

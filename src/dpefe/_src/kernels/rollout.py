@@ -1,0 +1,246 @@
+"""Compiled rollouts: AIF (T = 1) on the sparse engine stepping its own copy of a grid world, run by run.
+
+A batch step of the runner costs about 0.2 ms of Python and numpy calls whatever the number of runs, so a batch
+whose last runs are long (AIF's episodes that time out) spends most of its time stepping one or two runs at that
+cost. Here each run is advanced alone, step after step, in one compiled loop: act (:func:`one_step_one`,
+:func:`action_softmax_row`, the run's next uniform), the environment's move and observation (the rules of
+:func:`dpefe._src.kernels.grid.step_copies`, two uniforms of the copy's stream), perception and learning
+(:func:`observe_one`), the agent's bookkeeping and Z-learning of ``c`` (:mod:`dpefe._src.agents.aif`), and the
+episode's tally. A run's trajectory depends only on its own seed, so advancing runs one by one gives the rows the
+runner's batch steps give, number for number; the tests check it.
+
+A run stops, with its status, when its episode ends (after that step, which is complete), when its agent's or its
+copy's drawn-ahead uniforms run out (before a step), when its count update needs more slots than the table has
+(after the action and the move: the caller makes the observation step), or after ``budget`` steps.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit, prange
+
+from .actions import action_softmax_row
+from .beliefs import observe_one, observe_scratch, one_step_one, one_step_scratch
+from .streams import sample_row
+from .tabular import epsilon_greedy_one, q_learn_one
+
+__all__ = ["advance_aif_grid", "advance_tabular_grid", "RANDOM", "Q_LEARNING", "BUDGET", "ENDED", "AGENT_STREAM",
+           "ENV_STREAM", "GROW"]
+
+#: Why a run stopped.
+BUDGET, ENDED, AGENT_STREAM, ENV_STREAM, GROW = 0, 1, 2, 3, 4
+
+
+@njit(cache=True, parallel=True)
+def advance_aif_grid(rows, budget, threads, belief, model, counts, runs, settings, log_E, a_rows, lik_csc, lik_h,
+                     agent_stream, env, tables, world, env_stream, tally, out):  # fmt: skip  # pragma: no cover
+    """Advance each run of ``rows`` by up to ``budget`` steps, in ``threads`` parallel chunks, in place.
+
+    Args:
+        belief, model, counts: the engine's belief and tables (:mod:`dpefe._src.kernels.beliefs`; ``counts`` is
+            ``model`` when ``B`` is known).
+        runs: ``(t, total_steps, drift, version, c, last_obs, last_reward)``, the agent's per-run arrays.
+        settings: ``(learn, lr, a_kind, tol, lik_kind, ambiguity, novelty, alpha, initial_alpha,
+            initial_alpha_steps, note_change, replan_tolerance, log_of_c, reference_rule, e, exp_one, sum_h)``;
+            ``initial_alpha < 0`` for none, ``exp_one = exp(1)`` as numpy computes it.
+        log_E: ``[U]``; a_rows, lik_csc, lik_h: the likelihood as the engine holds it.
+        agent_stream, env_stream: ``(buffer [N, block], next [N])`` of the agent's and the copies' uniforms.
+        env: ``(position, observation, goal, terminated, truncated, elapsed)`` of the copies; tables:
+            ``(move_p, move_s, obs_p, obs_s)``.
+        world: ``(on_observation, max_steps, goal_reward, step_penalty, exp_goal, exp_penalty)``; ``max_steps`` 0
+            for none; ``exp_*`` the exponentials of the rewards as numpy computes them.
+        tally: ``(steps, score, actions, rewards)`` ``[N]``: the episode's steps and score, and each run's last
+            action and reward.
+        out: ``(status, taken, need)`` ``[k]``: why each run stopped, the steps it took and (``GROW``) the slots
+            its count update needs.
+    """
+    chunks = max(1, min(rows.size, threads))
+    for c in prange(chunks):
+        _advance_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, budget, belief, model, counts,
+                      runs, settings, log_E, a_rows, lik_csc, lik_h, agent_stream, env, tables, world, env_stream,
+                      tally, out)  # fmt: skip
+
+
+@njit(cache=True)
+def _advance_rows(rows, lo, hi, budget, belief, model, counts, runs, settings, log_E, a_rows, lik_csc, lik_h,
+                  agent_stream, env, tables, world, env_stream, tally, out):  # fmt: skip  # pragma: no cover
+    """:func:`advance_aif_grid` for ``rows[lo:hi]``."""
+    S = belief[0].shape[1]
+    scratch = (
+        one_step_scratch(S, runs[4].shape[1]),
+        observe_scratch(S, counts[3].shape[-1]),
+        log_E.copy(),
+        log_E.copy(),
+    )
+    arrays = (belief, model, counts, runs, log_E, a_rows, lik_csc, lik_h)
+    for i in range(lo, hi):
+        out[0][i], out[1][i], out[2][i] = _advance_one(
+            rows[i], budget, arrays, settings, agent_stream, env, tables, world, env_stream, tally, scratch
+        )
+
+
+@njit(cache=True, inline="always")
+def _advance_one(n, budget, arrays, settings, agent_stream, env, tables, world, env_stream, tally, scratch):  # noqa: E501  # pragma: no cover
+    """Advance run ``n``: ``(status, steps taken, slots needed)``."""
+    belief, model, counts, runs, log_E, a_rows, lik_csc, lik_h = arrays
+    t, total_steps, drift, version, c, last_obs, last_reward = runs
+    (learn, lr, a_kind, tol, lik_kind, ambiguity, novelty, alpha, initial_alpha, initial_alpha_steps, note_change,
+     replan_tolerance, log_of_c, reference_rule, e, exp_one, sum_h) = settings  # fmt: skip
+    a_buf, a_next = agent_stream
+    e_buf, e_next = env_stream
+    truncated = env[4]
+    _, _, goal_reward, step_penalty, exp_goal, exp_penalty = world
+    steps, score, actions, rewards = tally
+    efe_scratch, obs_scratch, G, p = scratch
+    for k in range(budget):
+        if a_next[n] + 1 > a_buf.shape[1]:
+            return AGENT_STREAM, k, 0
+        if e_next[n] + 2 > e_buf.shape[1]:
+            return ENV_STREAM, k, 0
+        # act (AIFT1Agent._action_probabilities, ActiveInferenceAgent.act)
+        one_step_one(n, belief, model, c, log_of_c, lik_kind, lik_csc, lik_h, sum_h, ambiguity, novelty,
+                     efe_scratch, G)  # fmt: skip
+        scale = initial_alpha if initial_alpha >= 0.0 and t[n] < initial_alpha_steps else alpha
+        action_softmax_row(log_E, scale, G, p)
+        u = sample_row(p, a_buf[n, a_next[n]])
+        a_next[n] += 1
+        actions[n] = u
+        o, r, end = _grid_step(n, u, env, tables, world, env_stream)
+        rewards[n] = r
+        # perceive and learn (SparseEngine.observe, ActiveInferenceAgent.observe)
+        width, change = observe_one(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, obs_scratch)
+        if width > 0:
+            return GROW, k, width
+        if note_change:
+            drift[n] += change
+            if drift[n] > replan_tolerance:
+                version[n] += 1
+                drift[n] = 0.0
+        t[n] += 1
+        total_steps[n] += 1
+        _learn_desirability(n, o, r, end, c, last_obs, last_reward, total_steps, e, reference_rule, exp_one,
+                            goal_reward, step_penalty, exp_goal, exp_penalty)  # fmt: skip
+        # the runner's tally
+        steps[n] += 1
+        score[n] += r
+        if end or truncated[n]:
+            return ENDED, k + 1, 0
+    return BUDGET, budget, 0
+
+
+@njit(cache=True, inline="always")
+def _grid_step(n, u, env, tables, world, env_stream):  # pragma: no cover - compiled
+    """Copy ``n``'s step under action ``u`` with its next two uniforms (:meth:`GridCopies.step`,
+    :func:`dpefe._src.kernels.grid.step_copies`, the vector env's time-out): ``(observation, reward, terminated)``;
+    the copy's state is written in place."""
+    position, observation, goal, terminated, truncated, elapsed = env
+    on_observation, max_steps, goal_reward, step_penalty, _, _ = world
+    move_p, move_s, obs_p, obs_s = tables
+    e_buf, e_next = env_stream
+    j = e_next[n]
+    s = position[n]
+    nxt = move_s[s, u, sample_row(move_p[s, u], e_buf[n, j])]
+    o = obs_s[nxt, u, sample_row(obs_p[nxt, u], e_buf[n, j + 1])]
+    e_next[n] = j + 2
+    if on_observation:
+        end = o == goal[n]
+    else:
+        end = nxt == goal[n]
+        if end:
+            o = nxt
+    position[n] = nxt
+    observation[n] = o
+    terminated[n] = end
+    elapsed[n] += 1
+    if max_steps > 0 and elapsed[n] >= max_steps:
+        truncated[n] = True
+    return o, (goal_reward if end else step_penalty), end
+
+
+#: The tabular agents of :func:`advance_tabular_grid`.
+RANDOM, Q_LEARNING = 0, 1
+
+
+@njit(cache=True, parallel=True)
+def advance_tabular_grid(rows, budget, threads, kind, Q, obs, settings, model, agent_stream, env, tables, world,
+                         env_stream, tally, out):  # fmt: skip  # pragma: no cover
+    """:func:`advance_aif_grid` for the random agent (``kind`` RANDOM; ``Q``, ``obs`` and ``model`` unused) and
+    Q-learning or Dyna-Q (``Q_LEARNING``; ``model`` as :func:`dpefe._src.kernels.tabular.q_learn` takes it, with
+    no rows for Q-learning); ``settings = (epsilon, random_ties, bootstrap, step_size, discount, replays)``."""
+    chunks = max(1, min(rows.size, threads))
+    for c in prange(chunks):
+        for i in range(c * rows.size // chunks, (c + 1) * rows.size // chunks):
+            out[0][i], out[1][i], out[2][i] = _advance_tabular_one(
+                rows[i], budget, kind, Q, obs, settings, model, agent_stream, env, tables, world, env_stream, tally
+            )
+
+
+@njit(cache=True)
+def _advance_tabular_one(n, budget, kind, Q, obs, settings, model, agent_stream, env, tables, world, env_stream,
+                         tally):  # fmt: skip  # pragma: no cover
+    """Advance run ``n`` of a tabular agent (:class:`~dpefe._src.agents.baselines.QLearningAgent`,
+    :class:`~dpefe._src.agents.baselines.RandomAgent`): ``(status, steps taken, 0)``."""
+    epsilon, random_ties, bootstrap, step_size, discount, replays = settings
+    a_buf, a_next = agent_stream
+    truncated = env[4]
+    steps, score, actions, rewards = tally
+    U = tables[1].shape[1]
+    draws = 1 if kind == RANDOM else 2 + replays
+    for k in range(budget):
+        if a_next[n] + draws > a_buf.shape[1]:
+            return AGENT_STREAM, k, 0
+        if env_stream[1][n] + 2 > env_stream[0].shape[1]:
+            return ENV_STREAM, k, 0
+        j = a_next[n]
+        if kind == RANDOM:
+            u = min(int(a_buf[n, j] * U), U - 1)
+        else:
+            u = epsilon_greedy_one(Q[n, obs[n]], a_buf[n, j], a_buf[n, j + 1], epsilon, random_ties)
+        a_next[n] = j + draws
+        actions[n] = u
+        o, r, end = _grid_step(n, u, env, tables, world, env_stream)
+        rewards[n] = r
+        if kind != RANDOM:
+            q_learn_one(Q, n, obs[n], u, r, o, end, bootstrap, step_size, discount, model, a_buf[n, j + 2 : j + draws])
+            obs[n] = o
+        steps[n] += 1
+        score[n] += r
+        if end or truncated[n]:
+            return ENDED, k + 1, 0
+    return BUDGET, budget, 0
+
+
+@njit(cache=True, inline="always")
+def _learn_desirability(n, o, r, end, c, last_obs, last_reward, total_steps, e, reference_rule, exp_one, goal_reward,
+                        step_penalty, exp_goal, exp_penalty):  # fmt: skip  # pragma: no cover - compiled
+    """AIFT1Agent._learn_preferences for run ``n`` (eq. 35-37)."""
+    prev = last_obs[n]
+    eta = e / (e + float(total_steps[n]))
+    if reference_rule:
+        hit = r > 0.0
+        c[n, prev] = (1 - eta) * c[n, prev] + eta * (exp_one if hit else 1.0) * c[n, o]
+        if hit:
+            c[n, o] = e
+            c[n, prev] = eta * e
+        for m in range(c.shape[1]):
+            c[n, m] += 1e-16
+    else:
+        if end:
+            c[n, o] = _exp_reward(r, goal_reward, step_penalty, exp_goal, exp_penalty)
+        last = _exp_reward(last_reward[n], goal_reward, step_penalty, exp_goal, exp_penalty)
+        c[n, prev] = (1 - eta) * c[n, prev] + eta * last * c[n, o]
+    last_obs[n] = o
+    last_reward[n] = r
+
+
+@njit(cache=True, inline="always")
+def _exp_reward(r, goal_reward, step_penalty, exp_goal, exp_penalty):  # pragma: no cover - compiled
+    """``exp(r)`` as numpy computes it, for the rewards a grid world gives (and 0)."""
+    if r == 0.0:
+        return 1.0
+    if r == goal_reward:
+        return exp_goal
+    if r == step_penalty:
+        return exp_penalty
+    return math.exp(r)

@@ -1,0 +1,187 @@
+"""The compiled rollouts (AIF (T = 1), Q-learning, Dyna-Q and the random agent on a grid world, advanced run by run)
+give the runner's batch steps' numbers.
+
+Each case runs the same seeds twice, through batch steps (``compiled=False``) and through the compiled rollout,
+and compares every episode row and the agents' whole state at the end (beliefs, counts, desirabilities, step
+counters, model versions, Q tables, the random streams' next numbers) for equality, not closeness: the rollout
+calls the same compiled functions in the same order. A spy on the compiled loops records why runs stopped, so each
+case shows which of the rollout's exits it took (an episode's end, uniforms running out, a table growing, the step
+budget).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dpefe import GridWorldVectorEnv, build_agent, paper_task, run_batch
+from dpefe._src.agents.aif import AIFT1Agent
+from dpefe._src.agents.baselines import QLearningAgent
+from dpefe._src.experiments import rollouts
+from dpefe._src.kernels import rollout as kernel
+from dpefe._src.seeds import RunSeeds
+
+SEEDS = [3, 8, 21, 40, 77]
+
+
+def _state(agent) -> dict[str, np.ndarray]:
+    out = {"stream": _upcoming(agent.random)}
+    if isinstance(agent, QLearningAgent):
+        out.update(Q=agent.Q, obs=agent.obs)
+        out.update(zip(("next", "reward", "terminal", "tried", "num_tried"), agent._model(), strict=False))
+        return out
+    if not isinstance(agent, AIFT1Agent):
+        return out
+    engine = agent.engine
+    tables = {"model": engine.model, "counts": engine.counts}
+    out.update({f"{name}.{part}": getattr(t, part) for name, t in tables.items() if t is not None for part in
+                ("base", "total", "fill", "idx", "val")})  # fmt: skip
+    for name in ("qs", "supp", "nsupp", "bg"):
+        out[name] = getattr(engine, name)
+    for name in ("c", "t", "total_steps", "model_version", "_drift", "_last_obs", "_last_reward"):
+        out[name] = getattr(agent, name)
+    return out
+
+
+def _upcoming(streams) -> np.ndarray:
+    """The next 900 numbers of every row of ``streams`` (drawn: call it last)."""
+    return np.concatenate([streams.draw(np.arange(streams.n), size=300) for _ in range(3)], axis=1)
+
+
+class Exits:
+    """Spies on the compiled loops: the statuses their runs stopped with."""
+
+    def __init__(self, monkeypatch) -> None:
+        self.seen: set[int] = set()
+        for name in ("advance_aif_grid", "advance_tabular_grid"):
+            monkeypatch.setattr(kernel, name, self._spy(getattr(kernel, name)))
+
+    def _spy(self, inner):
+        def spy(*args):
+            inner(*args)
+            self.seen.update(int(s) for s in args[-1][0])
+
+        return spy
+
+
+def _both(task, episodes, *, agent="aif-t1", preset="paper", seeds=SEEDS, **options):
+    runs = {}
+    for compiled in (False, True):
+        made = build_agent(agent, task, seeds, preset=preset, **options)
+        env = GridWorldVectorEnv(task, len(seeds))
+        results = run_batch(
+            env, made, seeds=seeds, env_seeds=[RunSeeds(s).env_int for s in seeds], episodes=episodes,
+            compiled=compiled, keep_preferences=agent == "aif-t1",
+        )  # fmt: skip
+        runs[compiled] = results, made, env
+    return runs[False], runs[True]
+
+
+def _assert_same(batched, compiled) -> None:
+    (rows_b, agent_b, env_b), (rows_c, agent_c, env_c) = batched, compiled
+    assert [r.seed for r in rows_b] == [r.seed for r in rows_c]
+    for b, c in zip(rows_b, rows_c, strict=True):
+        assert b.episodes == c.episodes
+        assert b.steps == c.steps
+        if b.preferences is not None:
+            np.testing.assert_array_equal(b.preferences, c.preferences)
+    state_b, state_c = _state(agent_b), _state(agent_c)
+    for name, env in (("b", env_b), ("c", env_c)):
+        copies = env._copies
+        state = state_b if name == "b" else state_c
+        state.update({f"env.{k}": getattr(copies, k) for k in ("position", "observation", "goal", "elapsed")})
+        state["env.stream"] = _upcoming(copies.streams)
+    assert state_b.keys() == state_c.keys()
+    for name in state_b:
+        np.testing.assert_array_equal(state_b[name], state_c[name], err_msg=name)
+
+
+CASES = {
+    "stochastic 11x11, paper preset": (dict(maze="maze-11x11", stochastic=True, max_steps=400), 6, {}),
+    "stochastic 11x11, reference preset": (
+        dict(maze="maze-11x11", stochastic=True, max_steps=400),
+        6,
+        {"preset": "reference"},
+    ),
+    "deterministic 11x11, paper preset": (dict(maze="maze-11x11"), 6, {}),
+    "goal change every 2 episodes, 21x21": (
+        dict(maze="maze-21x21", stochastic=True, goal_change_every=2, max_steps=300),
+        5,
+        {},
+    ),
+    "time-outs of 60 steps": (dict(maze="maze-11x11", stochastic=True, max_steps=60), 8, {}),
+    "refreshed each episode, with novelty": (
+        dict(maze="maze-11x11", stochastic=True),
+        5,
+        {"refresh": "episode", "novelty": 0.5},
+    ),
+    "no ambiguity, a precision schedule, e = 100": (
+        dict(maze="maze-11x11", stochastic=True),
+        5,
+        {"ambiguity": False, "initial_alpha": 16.0, "initial_alpha_steps": 30, "alpha": 2.0, "e": 100.0},
+    ),  # fmt: skip
+    "known transitions": (dict(maze="maze-11x11", stochastic=True), 4, {"model": "true"}),
+    "Q-learning, 21x21 with goal change": (
+        dict(maze="maze-21x21", stochastic=True, goal_change_every=3, max_steps=300),
+        9,
+        {"agent": "q-learning"},
+    ),
+    "Q-learning, reference preset": (
+        dict(maze="maze-11x11", stochastic=True),
+        8,
+        {"agent": "q-learning", "preset": "reference"},
+    ),
+    "Dyna-Q, 21x21": (dict(maze="maze-21x21", stochastic=True), 6, {"agent": "dyna-q"}),
+    "Dyna-Q with 40 replays, first-index ties": (
+        dict(maze="maze-11x11"),
+        6,
+        {"agent": "dyna-q", "planning_steps": 40, "tie_break": "first"},
+    ),
+    "random, time-outs of 500 steps": (dict(maze="maze-21x21", stochastic=True, max_steps=500), 4, {"agent": "random"}),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_compiled_rollout_gives_the_batch_steps_numbers(case, monkeypatch):
+    spec, episodes, options = CASES[case]
+    task = paper_task(spec.pop("maze"), **spec)
+    exits = Exits(monkeypatch)
+    batched, compiled = _both(task, episodes, **options)
+    _assert_same(batched, compiled)
+    assert kernel.ENDED in exits.seen and kernel.ENV_STREAM in exits.seen  # it ran, episodes ended, streams refilled
+
+
+@pytest.mark.parametrize("agent", ["aif-t1", "dyna-q"])
+def test_every_exit_of_the_compiled_loop_is_taken_and_changes_no_number(agent, monkeypatch):
+    monkeypatch.setattr(rollouts, "STEPS_PER_CALL", 40)  # budgets of 16 steps
+    task = paper_task("maze-21x21", stochastic=True, max_steps=400)
+    exits = Exits(monkeypatch)
+    batched, compiled = _both(task, 4, agent=agent)
+    _assert_same(batched, compiled)
+    expected = {kernel.BUDGET, kernel.ENDED, kernel.AGENT_STREAM, kernel.ENV_STREAM}
+    assert exits.seen == (expected | {kernel.GROW} if agent == "aif-t1" else expected)  # tabular agents never grow
+
+
+def test_a_run_is_the_same_alone_and_in_a_batch_on_the_compiled_rollout():
+    task = paper_task("maze-11x11", stochastic=True, goal_change_every=2, max_steps=300)
+    _, (alone, _, _) = _both(task, 5, seeds=[21])
+    _, (batch, _, _) = _both(task, 5)
+    assert alone[0].episodes == batch[SEEDS.index(21)].episodes
+
+
+def test_only_the_pairs_with_a_compiled_rollout_get_one():
+    task = paper_task("maze-11x11", stochastic=True)
+    env = GridWorldVectorEnv(task, 2)
+    make = lambda agent: rollouts.compiled_rollout(env, agent, tally=None, heartbeat=None, actions=None)  # noqa: E731
+    assert isinstance(make(build_agent("aif-t1", task, [0, 1])), rollouts.AIFGridRollout)
+    assert make(build_agent("aif-t1", task, [0, 1], engine="dense")) is None
+    assert make(build_agent("dpefe", task, [0, 1])) is None
+    for name in ("q-learning", "dyna-q", "random"):
+        assert isinstance(make(build_agent(name, task, [0, 1])), rollouts.TabularGridRollout)
+
+    class Tweaked(AIFT1Agent):  # a subclass may change any step, so it is stepped by the runner
+        pass
+
+    assert make(Tweaked(dataclasses.replace(task.learned_model(1e-8), log_C=None), seeds=[0, 1])) is None
