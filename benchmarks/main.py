@@ -11,10 +11,11 @@ from .common import machine
 from .peers import peers
 from .planning import against_horizon, against_states, dense_against_bare_loop, replan
 from .si_dpefe import si_dpefe
-from .stepping import memory, stepping, whole_episodes
+from .stepping import memory, rollouts, stepping, whole_episodes
 
 SECTIONS: dict[str, Callable[[bool], list[str]]] = {
     "stepping": stepping,
+    "rollouts": rollouts,
     "memory": memory,
     "episodes": whole_episodes,
     "replan": replan,

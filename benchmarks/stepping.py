@@ -166,3 +166,43 @@ def whole_episodes(quick: bool) -> list[str]:
     return [
         table("DPEFE through whole episodes from a flat prior, 31x31 stochastic maze, re-plans included", header, rows)
     ]
+
+
+ROLLOUT_AGENTS = ("random", "q-learning", "dyna-q", "aif-t1")
+
+
+def _runner_rate(task, name: str, runs: int, episodes: int, compiled: bool) -> tuple[float, int]:
+    """Agent-steps per second of :func:`run_batch` for ``runs`` runs of ``episodes`` episodes: ``(rate, steps)``."""
+    seeds = list(range(runs))
+    agent = build_agent(name, task, seeds)
+    env = GridWorldVectorEnv(task, runs)
+    start = time.perf_counter()
+    results = run_batch(env, agent, seeds=seeds, env_seeds=seeds, episodes=episodes, compiled=compiled)
+    wall = time.perf_counter() - start
+    steps = sum(r.steps for r in results)
+    return steps / wall, steps
+
+
+def rollouts(quick: bool) -> list[str]:
+    """The runner's own path: whole episodes through the compiled rollouts against batch steps, 100 runs together
+    and one run alone (the last run of a batch, whose steps pay the batch step's fixed cost alone)."""
+    task = paper_task("maze-31x31", stochastic=True, max_steps=2000 if quick else 10_000)
+    warm = paper_task("maze-11x11", stochastic=True, max_steps=50)
+    episodes, repeats = (2, 1) if quick else (3, 3)
+    rows = []
+    for name in ROLLOUT_AGENTS:
+        _runner_rate(warm, name, 2, 1, True)  # compile
+        line = [name]
+        for runs in (100, 1):
+            many = episodes * (4 if runs == 1 else 1)
+            fast = Measure(tuple(_runner_rate(task, name, runs, many, True)[0] for _ in range(repeats)))
+            slow, steps = _runner_rate(task, name, runs, many if runs == 1 else 1, False)
+            line += [fast.text(), f"{slow:,.0f}", ratio(fast.median, slow)]
+        rows.append(line)
+    header = ["agent", "100 runs: compiled", "batch steps", "speed-up", "1 run: compiled", "batch steps", "speed-up"]
+    title = (
+        "the runner's agent-steps per second, whole episodes on the 31x31 stochastic maze (paper preset, time-out "
+        f"{task.max_steps}), compiled rollouts against batch steps measured in the same run (median [min-max] of "
+        f"{repeats})"
+    )
+    return [table(title, header, rows)]
