@@ -96,8 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
         "as ratios against baselines measured in the same run (the code is dpefe's benchmarks/).",
     )
     bench.add_argument("--quick", action="store_true", help="fewer steps and repeats (about a minute)")
-    bench.add_argument("sections", nargs="*", metavar="SECTION", help="stepping, rollouts, memory, episodes, replan, dense, "
-                       "horizon, states, peers, si-dpefe (default: all)")  # fmt: skip
+    bench.add_argument("sections", nargs="*", metavar="SECTION", help="stepping, rollouts, memory, episodes, replan, "
+                       "dense, horizon, states, peers, si-dpefe (default: all)")  # fmt: skip
     bench.set_defaults(handler=_bench)
     return parser
 
