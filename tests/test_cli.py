@@ -144,3 +144,14 @@ def test_the_console_script_is_installed():
     (script,) = [e for e in entry_points(group="console_scripts") if e.name == "dpefe"]
     assert script.value == "dpefe_cli:main"  # outside the package: a Ctrl-C while dpefe imports is caught
     assert callable(script.load())
+
+
+def test_the_progress_bar_names_one_experiment_or_counts_several():
+    from dpefe._src.cli import _Bar
+
+    bar = _Bar(quiet=False)
+    bar.add("paper/det-11x11", 10)
+    assert bar.bar.desc.startswith("paper/det-11x11")
+    bar.add("paper/learned-c", 5)  # the batches of both now run mixed: the bar must not name the last one added
+    assert bar.bar.desc.startswith("2 experiments") and bar.bar.total == 15
+    bar.close()

@@ -255,10 +255,13 @@ class _Bar:
         from tqdm import tqdm
 
         self.bar = tqdm(total=0, unit="ep", disable=quiet, file=sys.stderr, leave=False, dynamic_ncols=True)
-        self.steps, self.start = 0, time.perf_counter()
+        self.steps, self.start, self.labels = 0, time.perf_counter(), []
 
     def add(self, label: str, episodes: int) -> None:
-        self.bar.set_description(label)
+        """Count ``episodes`` more of the experiment ``label`` (the batches of several experiments run mixed, so
+        the bar then names how many)."""
+        self.labels.append(label)
+        self.bar.set_description(label if len(self.labels) == 1 else f"{len(self.labels)} experiments")
         self.bar.total = (self.bar.total or 0) + episodes
         self.bar.refresh()
 
