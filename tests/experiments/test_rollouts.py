@@ -1,9 +1,9 @@
-"""The compiled rollouts (AIF (T = 1), Q-learning, Dyna-Q and the random agent on a grid world, advanced run by run)
-give the runner's batch steps' numbers.
+"""The compiled rollouts (AIF (T = 1), DPEFE, Q-learning, Dyna-Q and the random agent on a grid world, advanced run by
+run) give the runner's batch steps' numbers.
 
 Each case runs the same seeds twice, through batch steps (``compiled=False``) and through the compiled rollout,
 and compares every episode row and the agents' whole state at the end (beliefs, counts, desirabilities, step
-counters, model versions, Q tables, the random streams' next numbers) for equality, not closeness: the rollout
+counters, model versions, plans, Q tables, the random streams' next numbers) for equality, not closeness: the rollout
 calls the same compiled functions in the same order. A spy on the compiled loops records why runs stopped, so each
 case shows which of the rollout's exits it took (an episode's end, uniforms running out, a table growing, the step
 budget).
@@ -19,6 +19,7 @@ import pytest
 from dpefe import GridWorldVectorEnv, build_agent, paper_task, run_batch
 from dpefe._src.agents.aif import AIFT1Agent
 from dpefe._src.agents.baselines import QLearningAgent
+from dpefe._src.agents.dpefe import DPEFEAgent
 from dpefe._src.experiments import rollouts
 from dpefe._src.kernels import rollout as kernel
 from dpefe._src.seeds import RunSeeds
@@ -32,7 +33,7 @@ def _state(agent) -> dict[str, np.ndarray]:
         out.update(Q=agent.Q, obs=agent.obs)
         out.update(zip(("next", "reward", "terminal", "tried", "num_tried"), agent._model(), strict=False))
         return out
-    if not isinstance(agent, AIFT1Agent):
+    if not isinstance(agent, AIFT1Agent | DPEFEAgent):
         return out
     engine = agent.engine
     tables = {"model": engine.model, "counts": engine.counts}
@@ -40,7 +41,10 @@ def _state(agent) -> dict[str, np.ndarray]:
                 ("base", "total", "fill", "idx", "val")})  # fmt: skip
     for name in ("qs", "supp", "nsupp", "bg"):
         out[name] = getattr(engine, name)
-    for name in ("c", "t", "total_steps", "model_version", "_drift", "_last_obs", "_last_reward"):
+    names = ("t", "total_steps", "model_version", "_drift", "log_C")
+    names += ("c", "_last_obs", "_last_reward") if isinstance(agent, AIFT1Agent) else (
+        "_G", "_plan_version", "_clock", "_episode_start", "plans_computed", "_learned_goal", "_doubt")  # fmt: skip
+    for name in names:
         out[name] = getattr(agent, name)
     return out
 
@@ -55,7 +59,7 @@ class Exits:
 
     def __init__(self, monkeypatch) -> None:
         self.seen: set[int] = set()
-        for name in ("advance_aif_grid", "advance_tabular_grid"):
+        for name in ("advance_aif_grid", "advance_dpefe_grid", "advance_tabular_grid"):
             monkeypatch.setattr(kernel, name, self._spy(getattr(kernel, name)))
 
     def _spy(self, inner):
@@ -66,14 +70,14 @@ class Exits:
         return spy
 
 
-def _both(task, episodes, *, agent="aif-t1", preset="paper", seeds=SEEDS, **options):
+def _both(task, episodes, *, agent="aif-t1", preset="paper", seeds=SEEDS, tell_goals=False, **options):
     runs = {}
     for compiled in (False, True):
         made = build_agent(agent, task, seeds, preset=preset, **options)
         env = GridWorldVectorEnv(task, len(seeds))
         results = run_batch(
             env, made, seeds=seeds, env_seeds=[RunSeeds(s).env_int for s in seeds], episodes=episodes,
-            compiled=compiled, keep_preferences=agent == "aif-t1",
+            compiled=compiled, keep_preferences=agent in ("aif-t1", "dpefe"), tell_goals=tell_goals,
         )  # fmt: skip
         runs[compiled] = results, made, env
     return runs[False], runs[True]
@@ -139,6 +143,36 @@ CASES = {
         6,
         {"agent": "dyna-q", "planning_steps": 40, "tie_break": "first"},
     ),
+    "DPEFE, stochastic 11x11 (a plan every 80 steps)": (
+        dict(maze="maze-11x11", stochastic=True, max_steps=400),
+        5,
+        {"agent": "dpefe"},
+    ),
+    "DPEFE re-planning when the model changes, gamma 4": (
+        dict(maze="maze-11x11", stochastic=True, max_steps=300),
+        4,
+        {"agent": "dpefe", "replan": "model-change", "gamma": 4.0, "horizon": 20},
+    ),  # fmt: skip
+    "DPEFE receding, refreshed each episode": (
+        dict(maze="maze-11x11", max_steps=200),
+        4,
+        {"agent": "dpefe", "replan": "receding", "refresh": "episode", "horizon": 12},
+    ),  # fmt: skip
+    "DPEFE, reference preset (one plan per episode, then random)": (
+        dict(maze="maze-11x11", stochastic=True, max_steps=400),
+        5,
+        {"agent": "dpefe", "preset": "reference"},
+    ),
+    "DPEFE, goal discovered after it moves (goal doubt)": (
+        dict(maze="maze-11x11", stochastic=True, goal_change_every=2, max_steps=300),
+        6,
+        {"agent": "dpefe"},
+    ),
+    "DPEFE told the moved goal": (
+        dict(maze="maze-11x11", stochastic=True, goal_change_every=2, max_steps=300),
+        6,
+        {"agent": "dpefe", "tell_goals": True},
+    ),  # fmt: skip
     "random, time-outs of 500 steps": (dict(maze="maze-21x21", stochastic=True, max_steps=500), 4, {"agent": "random"}),
 }
 
@@ -146,6 +180,7 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_the_compiled_rollout_gives_the_batch_steps_numbers(case, monkeypatch):
     spec, episodes, options = CASES[case]
+    spec = dict(spec)
     task = paper_task(spec.pop("maze"), **spec)
     exits = Exits(monkeypatch)
     batched, compiled = _both(task, episodes, **options)
@@ -153,7 +188,7 @@ def test_the_compiled_rollout_gives_the_batch_steps_numbers(case, monkeypatch):
     assert kernel.ENDED in exits.seen and kernel.ENV_STREAM in exits.seen  # it ran, episodes ended, streams refilled
 
 
-@pytest.mark.parametrize("agent", ["aif-t1", "dyna-q"])
+@pytest.mark.parametrize("agent", ["aif-t1", "dyna-q", "dpefe"])
 def test_every_exit_of_the_compiled_loop_is_taken_and_changes_no_number(agent, monkeypatch):
     monkeypatch.setattr(rollouts, "STEPS_PER_CALL", 40)  # budgets of 16 steps
     task = paper_task("maze-21x21", stochastic=True, max_steps=400)
@@ -161,7 +196,8 @@ def test_every_exit_of_the_compiled_loop_is_taken_and_changes_no_number(agent, m
     batched, compiled = _both(task, 4, agent=agent)
     _assert_same(batched, compiled)
     expected = {kernel.BUDGET, kernel.ENDED, kernel.AGENT_STREAM, kernel.ENV_STREAM}
-    assert exits.seen == (expected | {kernel.GROW} if agent == "aif-t1" else expected)  # tabular agents never grow
+    expected |= {kernel.GROW} if agent != "dyna-q" else set()  # tabular agents never grow
+    assert exits.seen == (expected | {kernel.PLAN} if agent == "dpefe" else expected)
 
 
 def test_a_run_is_the_same_alone_and_in_a_batch_on_the_compiled_rollout():
@@ -177,7 +213,8 @@ def test_only_the_pairs_with_a_compiled_rollout_get_one():
     make = lambda agent: rollouts.compiled_rollout(env, agent, tally=None, heartbeat=None, actions=None)  # noqa: E731
     assert isinstance(make(build_agent("aif-t1", task, [0, 1])), rollouts.AIFGridRollout)
     assert make(build_agent("aif-t1", task, [0, 1], engine="dense")) is None
-    assert make(build_agent("dpefe", task, [0, 1])) is None
+    assert isinstance(make(build_agent("dpefe", task, [0, 1])), rollouts.DPEFEGridRollout)
+    assert make(build_agent("caif", task, [0, 1], horizon=2)) is None
     for name in ("q-learning", "dyna-q", "random"):
         assert isinstance(make(build_agent(name, task, [0, 1])), rollouts.TabularGridRollout)
 

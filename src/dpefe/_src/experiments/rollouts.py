@@ -1,16 +1,17 @@
 """Compiled rollouts for the runner: agent and environment pairs whose steps run, run by run, in one compiled loop.
 
-The paper's agents on a grid world's vector env (:class:`~dpefe.GridWorldVectorEnv`) have one: AIF (T = 1)
-(:class:`~dpefe.AIFT1Agent` itself, on the sparse engine), Q-learning, Dyna-Q and the random agent. The loops are
-:mod:`dpefe._src.kernels.rollout`; they give the rows the runner's batch steps give. DPEFE and the other planners are
-stepped by the runner: their time goes to planning, not to per-step calls.
+The paper's agents on a grid world's vector env (:class:`~dpefe.GridWorldVectorEnv`) have one: AIF (T = 1) and
+DPEFE (the classes themselves, on the sparse engine), Q-learning, Dyna-Q and the random agent. The loops are
+:mod:`dpefe._src.kernels.rollout`; they give the rows the runner's batch steps give. DPEFE's runs stop at each
+decision whose plan is stale, and the runs waiting are planned together in one call. The forward planners (CAIF,
+SI) are stepped by the runner: their time goes to planning, not to per-step calls.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["compiled_rollout", "GridRollout", "AIFGridRollout", "TabularGridRollout"]
+__all__ = ["compiled_rollout", "GridRollout", "AIFGridRollout", "DPEFEGridRollout", "TabularGridRollout"]
 
 #: Agent-steps per call of the compiled loop, shared by the runs advanced (a call then takes about 0.1 s, so the
 #: heartbeat and a Ctrl-C are never far off).
@@ -22,14 +23,18 @@ def compiled_rollout(env, agent, *, tally, heartbeat, actions: np.ndarray):  # n
     batch through ``act``, ``step`` and ``observe``)."""
     from ..agents.aif import AIFT1Agent
     from ..agents.baselines import DynaQAgent, QLearningAgent, RandomAgent
+    from ..agents.dpefe import DPEFEAgent
     from ..agents.engines import SparseEngine
     from ..envs.vector import GridWorldVectorEnv
 
     if type(env) is not GridWorldVectorEnv:
         return None
     kind = type(agent)  # a subclass may change any step, so it is stepped by the runner
-    if kind is AIFT1Agent and isinstance(agent.engine, SparseEngine) and not agent.config.learn_terminal:
+    sparse = isinstance(getattr(agent, "engine", None), SparseEngine) and not agent.config.learn_terminal
+    if kind is AIFT1Agent and sparse:
         return AIFGridRollout(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
+    if kind is DPEFEAgent and sparse:
+        return DPEFEGridRollout(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
     if kind in (QLearningAgent, DynaQAgent, RandomAgent):
         return TabularGridRollout(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
     return None
@@ -65,6 +70,7 @@ class GridRollout:
         budget = max(16, STEPS_PER_CALL // active.size)
         self._call(active, budget, env, tally, out)
         status, taken, _ = out
+        self._replan(active[status == k.PLAN])
         self.agent.random.refill(active[status == k.AGENT_STREAM])
         copies.streams.refill(active[status == k.ENV_STREAM])
         ended = active[status == k.ENDED]
@@ -79,6 +85,9 @@ class GridRollout:
 
     def _call(self, active: np.ndarray, budget: int, env: tuple, tally: tuple, out: tuple) -> None:
         raise NotImplementedError
+
+    def _replan(self, rows: np.ndarray) -> None:
+        """Plan the runs stopped at a decision with a stale plan (DPEFE only)."""
 
 
 class AIFGridRollout(GridRollout):
@@ -142,3 +151,43 @@ class TabularGridRollout(GridRollout):
             active, budget, self._threads(), self._kind, self._Q, self._obs, self._settings, self._model,
             self.agent.random.arrays, env, copies._tables, self._world, copies.streams.arrays, tally, out,
         )  # fmt: skip
+
+
+class DPEFEGridRollout(GridRollout):
+    """DPEFE on a grid world's copies between its plans (:func:`dpefe._src.kernels.rollout.advance_dpefe_grid`)."""
+
+    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:  # noqa: ANN001
+        from ..agents.dpefe import BeyondHorizon, Replan
+        from ..maths import LOG_FLOOR
+
+        super().__init__(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
+        cfg, engine = agent.config, agent.engine
+        learn = engine.counts is not None
+        replan = {Replan.RECEDING: self._k.RECEDING, Replan.MODEL_CHANGE: self._k.MODEL_CHANGE,
+                  Replan.EPISODE: self._k.EPISODE}[cfg.replan]  # fmt: skip
+        # The constants of ActiveInferenceAgent._learn_preferences, as numpy computes them there.
+        self._constants = (float(-np.log(agent.num_obs)), float(np.log(np.maximum(np.array([0.0]), LOG_FLOOR))[0]))
+        self._settings = (
+            learn, engine.lr, engine.a_kind, engine.tol, float(cfg.alpha), learn and engine.refresh_each_step,
+            float(cfg.replan_tolerance), replan, cfg.beyond_horizon is BeyondHorizon.RANDOM,
+        )  # fmt: skip
+        self._log_E = np.ascontiguousarray(agent.log_E, dtype=float)
+        self._deciding = np.zeros(agent.num_runs, dtype=bool)
+        agent._refresh_plans(np.zeros(0, dtype=np.intp))  # allocates the plans G
+
+    def _call(self, active: np.ndarray, budget: int, env: tuple, tally: tuple, out: tuple) -> None:
+        agent, engine, copies = self.agent, self.agent.engine, self.copies
+        counts = engine.counts if engine.counts is not None else engine.model
+        runs = (agent.t, agent.total_steps, agent._drift, agent.model_version, agent.log_C, agent._learned_goal,
+                agent._doubt)  # fmt: skip
+        plans = (agent._G, agent._plan_version, agent._clock, agent._episode_start, self._deciding)
+        settings = (*self._settings, bool(agent.learns_goal), int(agent.config.goal_doubt), *self._constants)
+        self._k.advance_dpefe_grid(
+            active, budget, self._threads(), engine.belief, engine._arrays(engine.model), engine._arrays(counts), runs,
+            plans, settings, self._log_E, engine.a_rows, agent.random.arrays, env, copies._tables, self._world,
+            copies.streams.arrays, tally, out,
+        )  # fmt: skip
+
+    def _replan(self, rows: np.ndarray) -> None:
+        if rows.size:
+            self.agent._refresh_plans(rows)

@@ -1,4 +1,5 @@
-"""Compiled rollouts: AIF (T = 1) on the sparse engine stepping its own copy of a grid world, run by run.
+"""Compiled rollouts: an agent stepping its own copy of a grid world, run by run (AIF (T = 1) and DPEFE on the sparse
+engine, the tabular agents).
 
 A batch step of the runner costs about 0.2 ms of Python and numpy calls whatever the number of runs, so a batch
 whose last runs are long (AIF's episodes that time out) spends most of its time stepping one or two runs at that
@@ -25,11 +26,22 @@ from .beliefs import observe_one, observe_scratch, one_step_one, one_step_scratc
 from .streams import sample_row
 from .tabular import epsilon_greedy_one, q_learn_one
 
-__all__ = ["advance_aif_grid", "advance_tabular_grid", "RANDOM", "Q_LEARNING", "BUDGET", "ENDED", "AGENT_STREAM",
-           "ENV_STREAM", "GROW"]
+__all__ = [
+    "advance_aif_grid",
+    "advance_tabular_grid",
+    "RANDOM",
+    "Q_LEARNING",
+    "BUDGET",
+    "ENDED",
+    "AGENT_STREAM",
+    "ENV_STREAM",
+    "GROW",
+    "PLAN",
+    "advance_dpefe_grid",
+]
 
-#: Why a run stopped.
-BUDGET, ENDED, AGENT_STREAM, ENV_STREAM, GROW = 0, 1, 2, 3, 4
+#: Why a run stopped (PLAN: at a decision, after its plan clock was set, with a stale plan to recompute).
+BUDGET, ENDED, AGENT_STREAM, ENV_STREAM, GROW, PLAN = 0, 1, 2, 3, 4, 5
 
 
 @njit(cache=True, parallel=True)
@@ -244,3 +256,127 @@ def _exp_reward(r, goal_reward, step_penalty, exp_goal, exp_penalty):  # pragma:
     if r == step_penalty:
         return exp_penalty
     return math.exp(r)
+
+
+#: DPEFE's replan modes and what it does beyond the horizon (:class:`~dpefe._src.agents.dpefe.Replan`,
+#: :class:`~dpefe._src.agents.dpefe.BeyondHorizon`).
+RECEDING, MODEL_CHANGE, EPISODE = 0, 1, 2
+
+
+@njit(cache=True, parallel=True)
+def advance_dpefe_grid(rows, budget, threads, belief, model, counts, runs, plans, settings, log_E, a_rows, agent_stream,
+                       env, tables, world, env_stream, tally, out):  # fmt: skip  # pragma: no cover
+    """:func:`advance_aif_grid` for DPEFE between its plans: a run stops with ``PLAN`` at a decision whose plan is
+    stale (its clock already set; the caller plans and the next call takes the decision).
+
+    Args:
+        runs: ``(t, total_steps, drift, version, log_C, learned_goal, doubt)``, the agent's per-run arrays.
+        plans: ``(G [N, T, U, S], plan_version, clock, episode_start, deciding)``; ``deciding`` marks the runs
+            stopped with ``PLAN`` (rollout-owned).
+        settings: ``(learn, lr, a_kind, tol, alpha, note_change, replan_tolerance, replan, random_beyond,
+            learns_goal, goal_doubt, uniform_log_c, log_floor)``: ``replan`` one of RECEDING, MODEL_CHANGE,
+            EPISODE; ``uniform_log_c = -log O`` and ``log_floor = log(1e-16)`` as numpy computes them.
+    """
+    chunks = max(1, min(rows.size, threads))
+    for c in prange(chunks):
+        _advance_dpefe_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, budget, belief, model,
+                            counts, runs, plans, settings, log_E, a_rows, agent_stream, env, tables, world,
+                            env_stream, tally, out)  # fmt: skip
+
+
+@njit(cache=True)
+def _advance_dpefe_rows(rows, lo, hi, budget, belief, model, counts, runs, plans, settings, log_E, a_rows,
+                        agent_stream, env, tables, world, env_stream, tally, out):  # fmt: skip  # pragma: no cover
+    S = belief[0].shape[1]
+    scratch = (observe_scratch(S, counts[3].shape[-1]), log_E.copy(), log_E.copy())
+    for i in range(lo, hi):
+        out[0][i], out[1][i], out[2][i] = _advance_dpefe_one(
+            rows[i], budget, belief, model, counts, runs, plans, settings, log_E, a_rows, agent_stream, env, tables,
+            world, env_stream, tally, scratch,
+        )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, log_E, a_rows, agent_stream, env,
+                       tables, world, env_stream, tally, scratch):  # fmt: skip  # pragma: no cover
+    """Advance DPEFE run ``n``: ``(status, steps taken, slots needed)``."""
+    t, total_steps, drift, version, log_C, learned_goal, doubt = runs
+    G, plan_version, clock, episode_start, deciding = plans
+    (learn, lr, a_kind, tol, alpha, note_change, replan_tolerance, replan, random_beyond, learns_goal, goal_doubt,
+     uniform_log_c, log_floor) = settings  # fmt: skip
+    qs, supp, nsupp, bg = belief
+    a_buf, a_next = agent_stream
+    truncated = env[4]
+    steps, score, actions, rewards = tally
+    obs_scratch, values, p = scratch
+    T, U, S = G.shape[1], G.shape[2], G.shape[3]
+    for k in range(budget):
+        if a_next[n] + 1 > a_buf.shape[1]:
+            return AGENT_STREAM, k, 0
+        if env_stream[1][n] + 2 > env_stream[0].shape[1]:
+            return ENV_STREAM, k, 0
+        # DPEFEAgent._action_probabilities: where the plan restarts, and whether it must be recomputed first
+        if deciding[n]:
+            deciding[n] = False
+        else:
+            follow_on = clock[n] >= T and not random_beyond
+            stale = plan_version[n] != version[n]
+            if replan == RECEDING:
+                restart = True
+            elif replan == MODEL_CHANGE:
+                restart = episode_start[n] or stale or follow_on
+            else:
+                restart = episode_start[n] or follow_on
+            if restart:
+                clock[n] = 0
+            episode_start[n] = False
+            if stale and (replan != EPISODE or restart):
+                deciding[n] = True
+                return PLAN, k, 0
+        step = min(clock[n], T - 1)
+        dense = bg[n] > 0.0
+        for u in range(U):  # eq. 34: sum_s qs[s] G[step, u, s] (SparseEngine.plan_efe)
+            a = 0.0
+            for m in range(S if dense else nsupp[n]):
+                s = m if dense else supp[n, m]
+                a += qs[n, s] * G[n, step, u, s]
+            values[u] = a
+        action_softmax_row(log_E, alpha, values, p)
+        if clock[n] >= T:
+            for u in range(U):
+                p[u] = 1.0 / U
+        u = sample_row(p, a_buf[n, a_next[n]])
+        a_next[n] += 1
+        actions[n] = u
+        clock[n] += 1
+        o, r, end = _grid_step(n, u, env, tables, world, env_stream)
+        rewards[n] = r
+        width, change = observe_one(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, obs_scratch)
+        if width > 0:
+            return GROW, k, width
+        if note_change:
+            drift[n] += change
+            if drift[n] > replan_tolerance:
+                version[n] += 1
+                drift[n] = 0.0
+        t[n] += 1
+        total_steps[n] += 1
+        if learns_goal:  # ActiveInferenceAgent._learn_preferences (Algorithm 1, with goal doubt)
+            if goal_doubt > 0 and not end and o == learned_goal[n]:
+                doubt[n] += 1
+                if doubt[n] >= goal_doubt:
+                    for m in range(log_C.shape[1]):
+                        log_C[n, m] = uniform_log_c
+                    learned_goal[n] = -1
+                    version[n] += 1
+            if end and r > 0.0 and learned_goal[n] != o:
+                for m in range(log_C.shape[1]):
+                    log_C[n, m] = log_floor
+                log_C[n, o] = 0.0
+                learned_goal[n] = o
+                version[n] += 1
+        steps[n] += 1
+        score[n] += r
+        if end or truncated[n]:
+            return ENDED, k + 1, 0
+    return BUDGET, budget, 0
