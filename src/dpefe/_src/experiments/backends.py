@@ -204,10 +204,25 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
                     on_result(batch, results)
         _drain(queue, progress, lambda q: [q.get_nowait()])
     finally:
+        manager = getattr(pool, "_executor_manager_thread", None)
         if pending:  # interrupted or failed: stop the workers now, not after their batches
             _stop_workers(pool)
         pool.shutdown(wait=not pending, cancel_futures=True)
+        if pending:
+            _forget_manager(manager)
         queue.close()
+
+
+def _forget_manager(manager: threading.Thread | None) -> None:
+    """After an interrupted pool's shutdown: let its manager thread end (its workers are gone) and take it off the
+    list the stdlib wakes at interpreter exit, whose pipe may be closed by then (an ``OSError: Bad file
+    descriptor`` traceback printed after the command's one line, cpython#83279)."""
+    if manager is None:
+        return
+    from concurrent.futures import process
+
+    manager.join(timeout=5)
+    process._threads_wakeups.pop(manager, None)
 
 
 @contextlib.contextmanager
