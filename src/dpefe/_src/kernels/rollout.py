@@ -301,7 +301,7 @@ def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, 
                        tables, world, env_stream, tally, scratch):  # fmt: skip  # pragma: no cover
     """Advance DPEFE run ``n``: ``(status, steps taken, slots needed)``."""
     t, total_steps, drift, version, log_C, learned_goal, doubt = runs
-    G, plan_version, clock, episode_start, deciding = plans
+    G, clock = plans[0], plans[2]
     (learn, lr, a_kind, tol, alpha, note_change, replan_tolerance, replan, random_beyond, learns_goal, goal_doubt,
      uniform_log_c, log_floor) = settings  # fmt: skip
     qs, supp, nsupp, bg = belief
@@ -315,24 +315,8 @@ def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, 
             return AGENT_STREAM, k, 0
         if env_stream[1][n] + 2 > env_stream[0].shape[1]:
             return ENV_STREAM, k, 0
-        # DPEFEAgent._action_probabilities: where the plan restarts, and whether it must be recomputed first
-        if deciding[n]:
-            deciding[n] = False
-        else:
-            follow_on = clock[n] >= T and not random_beyond
-            stale = plan_version[n] != version[n]
-            if replan == RECEDING:
-                restart = True
-            elif replan == MODEL_CHANGE:
-                restart = episode_start[n] or stale or follow_on
-            else:
-                restart = episode_start[n] or follow_on
-            if restart:
-                clock[n] = 0
-            episode_start[n] = False
-            if stale and (replan != EPISODE or restart):
-                deciding[n] = True
-                return PLAN, k, 0
+        if _plan_is_stale(n, T, plans, version, replan, random_beyond):
+            return PLAN, k, 0
         step = min(clock[n], T - 1)
         dense = bg[n] > 0.0
         for u in range(U):  # eq. 34: sum_s qs[s] G[step, u, s] (SparseEngine.plan_efe)
@@ -361,22 +345,55 @@ def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, 
                 drift[n] = 0.0
         t[n] += 1
         total_steps[n] += 1
-        if learns_goal:  # ActiveInferenceAgent._learn_preferences (Algorithm 1, with goal doubt)
-            if goal_doubt > 0 and not end and o == learned_goal[n]:
-                doubt[n] += 1
-                if doubt[n] >= goal_doubt:
-                    for m in range(log_C.shape[1]):
-                        log_C[n, m] = uniform_log_c
-                    learned_goal[n] = -1
-                    version[n] += 1
-            if end and r > 0.0 and learned_goal[n] != o:
-                for m in range(log_C.shape[1]):
-                    log_C[n, m] = log_floor
-                log_C[n, o] = 0.0
-                learned_goal[n] = o
-                version[n] += 1
+        if learns_goal:
+            _learn_goal(n, o, r, end, log_C, learned_goal, doubt, version, goal_doubt, uniform_log_c, log_floor)
         steps[n] += 1
         score[n] += r
         if end or truncated[n]:
             return ENDED, k + 1, 0
     return BUDGET, budget, 0
+
+
+@njit(cache=True, inline="always")
+def _plan_is_stale(n, T, plans, version, replan, random_beyond):  # pragma: no cover - compiled
+    """DPEFEAgent._action_probabilities for run ``n`` up to its plan: set where the plan restarts (its clock) and
+    say whether the plan must be recomputed first (the run is then marked ``deciding``, and the next call takes
+    the decision without setting the clock again)."""
+    G, plan_version, clock, episode_start, deciding = plans
+    if deciding[n]:
+        deciding[n] = False
+        return False
+    follow_on = clock[n] >= T and not random_beyond
+    stale = plan_version[n] != version[n]
+    if replan == RECEDING:
+        restart = True
+    elif replan == MODEL_CHANGE:
+        restart = episode_start[n] or stale or follow_on
+    else:
+        restart = episode_start[n] or follow_on
+    if restart:
+        clock[n] = 0
+    episode_start[n] = False
+    if stale and (replan != EPISODE or restart):
+        deciding[n] = True
+        return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _learn_goal(n, o, r, end, log_C, learned_goal, doubt, version, goal_doubt, uniform_log_c, log_floor):  # noqa: E501  # pragma: no cover
+    """ActiveInferenceAgent._learn_preferences for run ``n`` (Algorithm 1: ``C = onehot(goal)`` on reaching it;
+    a learned goal seen ``goal_doubt`` times in an episode without it ending is forgotten)."""
+    if goal_doubt > 0 and not end and o == learned_goal[n]:
+        doubt[n] += 1
+        if doubt[n] >= goal_doubt:
+            for m in range(log_C.shape[1]):
+                log_C[n, m] = uniform_log_c
+            learned_goal[n] = -1
+            version[n] += 1
+    if end and r > 0.0 and learned_goal[n] != o:
+        for m in range(log_C.shape[1]):
+            log_C[n, m] = log_floor
+        log_C[n, o] = 0.0
+        learned_goal[n] = o
+        version[n] += 1
