@@ -16,7 +16,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dpefe import GridWorldVectorEnv, build_agent, paper_task, run_batch
+from dpefe import ConfigError, GridWorldVectorEnv, build_agent, paper_task, run_batch
 from dpefe._src.agents.aif import AIFT1Agent
 from dpefe._src.agents.baselines import QLearningAgent
 from dpefe._src.agents.dpefe import DPEFEAgent
@@ -222,3 +222,11 @@ def test_only_the_pairs_with_a_compiled_rollout_get_one():
         pass
 
     assert make(Tweaked(dataclasses.replace(task.learned_model(1e-8), log_C=None), seeds=[0, 1])) is None
+
+
+def test_a_compiled_flag_that_is_not_a_bool_is_refused_in_one_line():
+    task = paper_task("maze-11x11", max_steps=20)
+    agent = build_agent("random", task, [0])
+    with pytest.raises(ConfigError, match="compiled") as caught:
+        run_batch(GridWorldVectorEnv(task, 1), agent, seeds=[0], env_seeds=[0], episodes=1, compiled="yes")
+    assert caught.value.field == "compiled" and "\n" not in str(caught.value)

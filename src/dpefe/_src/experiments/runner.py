@@ -72,6 +72,9 @@ def run_batch(
             (:mod:`dpefe._src.experiments.rollouts`; the same rows, faster); False: always batch steps.
     Returns the results in the order of ``seeds``.
     """
+    from .. import checks
+
+    compiled = checks.flag("compiled", compiled)
     N = len(seeds)
     env, info = _start(env, agent, env_seeds, tell_goals)
     tally = _Tally(seeds, info, on_run, agent if keep_preferences else None)
