@@ -6,7 +6,7 @@ from numba import njit
 
 from .streams import sample_row
 
-__all__ = ["step_copies"]
+__all__ = ["step_copies", "move_copy"]
 
 
 @njit(cache=True)
@@ -16,19 +16,26 @@ def step_copies(tables, on_observation, rows, actions, u, position, observation,
     ``tables = (move_p, move_s, obs_p, obs_s)`` ``[S, U, K]``; ``on_observation``: the goal is tested on the
     observation (reference noise) rather than on the next state, which is then observed exactly.
     """
-    move_p, move_s, obs_p, obs_s = tables
     for i in range(rows.size):
         n = rows[i]
-        a = actions[n]
-        s = position[n]
-        nxt = move_s[s, a, sample_row(move_p[s, a], u[i, 0])]
-        o = obs_s[nxt, a, sample_row(obs_p[nxt, a], u[i, 1])]
-        if on_observation:
-            end = o == goal[n]
-        else:
-            end = nxt == goal[n]
-            if end:
-                o = nxt
-        position[n] = nxt
-        observation[n] = o
-        terminated[n] = end
+        move_copy(tables, on_observation, n, actions[n], u[i, 0], u[i, 1], position, observation, goal, terminated)
+
+
+@njit(cache=True, inline="always")
+def move_copy(tables, on_observation, n, a, u_move, u_obs, position, observation, goal, terminated):  # noqa: E501  # pragma: no cover
+    """Copy ``n``'s move under action ``a`` with the uniforms ``u_move``, ``u_obs``, in place (the rules of
+    :func:`step_copies`); returns ``(observation, terminated)``."""
+    move_p, move_s, obs_p, obs_s = tables
+    s = position[n]
+    nxt = move_s[s, a, sample_row(move_p[s, a], u_move)]
+    o = obs_s[nxt, a, sample_row(obs_p[nxt, a], u_obs)]
+    if on_observation:
+        end = o == goal[n]
+    else:
+        end = nxt == goal[n]
+        if end:
+            o = nxt
+    position[n] = nxt
+    observation[n] = o
+    terminated[n] = end
+    return o, end

@@ -23,6 +23,7 @@ from numba import njit, prange
 
 from .actions import action_softmax_row
 from .beliefs import observe_one, observe_scratch, one_step_one, one_step_scratch
+from .grid import move_copy
 from .streams import sample_row
 from .tabular import epsilon_greedy_one, q_learn_one
 
@@ -121,16 +122,10 @@ def _advance_one(n, budget, arrays, settings, agent_stream, env, tables, world, 
         o, r, end = _grid_step(n, u, env, tables, world, env_stream)
         rewards[n] = r
         # perceive and learn (SparseEngine.observe, ActiveInferenceAgent.observe)
-        width, change = observe_one(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, obs_scratch)
+        width = _perceive(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, obs_scratch, note_change,
+                          replan_tolerance, drift, version, t, total_steps)  # fmt: skip
         if width > 0:
             return GROW, k, width
-        if note_change:
-            drift[n] += change
-            if drift[n] > replan_tolerance:
-                version[n] += 1
-                drift[n] = 0.0
-        t[n] += 1
-        total_steps[n] += 1
         _learn_desirability(n, o, r, end, c, last_obs, last_reward, total_steps, e, reference_rule, exp_one,
                             goal_reward, step_penalty, exp_goal, exp_penalty)  # fmt: skip
         # the runner's tally
@@ -142,28 +137,35 @@ def _advance_one(n, budget, arrays, settings, agent_stream, env, tables, world, 
 
 
 @njit(cache=True, inline="always")
+def _perceive(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, scratch, note_change, replan_tolerance,
+              drift, version, t, total_steps):  # fmt: skip  # pragma: no cover - compiled
+    """Run ``n``'s perception and learning (:func:`observe_one`), its drift and model version
+    (ActiveInferenceAgent._note_change) and step counters; the slots its count update needs (0: done)."""
+    width, change = observe_one(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, scratch)
+    if width > 0:
+        return width
+    if note_change:
+        drift[n] += change
+        if drift[n] > replan_tolerance:
+            version[n] += 1
+            drift[n] = 0.0
+    t[n] += 1
+    total_steps[n] += 1
+    return 0
+
+
+@njit(cache=True, inline="always")
 def _grid_step(n, u, env, tables, world, env_stream):  # pragma: no cover - compiled
     """Copy ``n``'s step under action ``u`` with its next two uniforms (:meth:`GridCopies.step`,
     :func:`dpefe._src.kernels.grid.step_copies`, the vector env's time-out): ``(observation, reward, terminated)``;
     the copy's state is written in place."""
     position, observation, goal, terminated, truncated, elapsed = env
     on_observation, max_steps, goal_reward, step_penalty, _, _ = world
-    move_p, move_s, obs_p, obs_s = tables
     e_buf, e_next = env_stream
     j = e_next[n]
-    s = position[n]
-    nxt = move_s[s, u, sample_row(move_p[s, u], e_buf[n, j])]
-    o = obs_s[nxt, u, sample_row(obs_p[nxt, u], e_buf[n, j + 1])]
+    o, end = move_copy(tables, on_observation, n, u, e_buf[n, j], e_buf[n, j + 1], position, observation, goal,
+                       terminated)  # fmt: skip
     e_next[n] = j + 2
-    if on_observation:
-        end = o == goal[n]
-    else:
-        end = nxt == goal[n]
-        if end:
-            o = nxt
-    position[n] = nxt
-    observation[n] = o
-    terminated[n] = end
     elapsed[n] += 1
     if max_steps > 0 and elapsed[n] >= max_steps:
         truncated[n] = True
@@ -335,16 +337,10 @@ def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, 
         clock[n] += 1
         o, r, end = _grid_step(n, u, env, tables, world, env_stream)
         rewards[n] = r
-        width, change = observe_one(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, obs_scratch)
+        width = _perceive(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, obs_scratch, note_change,
+                          replan_tolerance, drift, version, t, total_steps)  # fmt: skip
         if width > 0:
             return GROW, k, width
-        if note_change:
-            drift[n] += change
-            if drift[n] > replan_tolerance:
-                version[n] += 1
-                drift[n] = 0.0
-        t[n] += 1
-        total_steps[n] += 1
         if learns_goal:
             _learn_goal(n, o, r, end, log_C, learned_goal, doubt, version, goal_doubt, uniform_log_c, log_floor)
         steps[n] += 1
