@@ -128,10 +128,7 @@ class QLearningAgent(Agent):
         self.Q = np.full((self.num_runs, self.num_obs, self.num_actions), self.config.initial_q)
         self.obs = np.zeros(self.num_runs, dtype=np.intp)
         self._no_draws = np.zeros((self.num_runs, 0))
-        self._no_model = (
-            np.zeros((0, 1, 1), dtype=np.intp), np.zeros((0, 1, 1)), np.zeros((0, 1, 1), dtype=bool),
-            np.zeros((0, 1), dtype=np.intp), np.zeros(0, dtype=np.intp),
-        )  # fmt: skip
+        self._no_model = no_model()
 
     @classmethod
     def reference(cls, num_obs: int, num_actions: int, *, seeds: Sequence[SeedLike], **options):
@@ -171,6 +168,14 @@ class QLearningAgent(Agent):
 
     def _replay_draws(self, rows: np.ndarray) -> np.ndarray:
         return self._no_draws[: rows.size]
+
+
+def no_model() -> tuple[np.ndarray, ...]:
+    """The last-outcome model of an agent without one (Q-learning): the Dyna-Q tables with no rows."""
+    return (
+        np.zeros((0, 1, 1), dtype=np.intp), np.zeros((0, 1, 1)), np.zeros((0, 1, 1), dtype=bool),
+        np.zeros((0, 1), dtype=np.intp), np.zeros(0, dtype=np.intp),
+    )  # fmt: skip
 
 
 class DynaQAgent(QLearningAgent):

@@ -128,14 +128,13 @@ class TabularGridRollout(GridRollout):
     (:func:`dpefe._src.kernels.rollout.advance_tabular_grid`)."""
 
     def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:  # noqa: ANN001
-        from ..agents.baselines import RandomAgent, TieBreak
+        from ..agents.baselines import RandomAgent, TieBreak, no_model
 
         super().__init__(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
         if isinstance(agent, RandomAgent):
             self._kind, self._settings = self._k.RANDOM, (0.0, False, False, 0.0, 0.0, 0)
             self._Q, self._obs = np.zeros((0, 1, 1)), np.zeros(0, dtype=np.intp)
-            self._model = (np.zeros((0, 1, 1), dtype=np.intp), np.zeros((0, 1, 1)), np.zeros((0, 1, 1), dtype=bool),
-                           np.zeros((0, 1), dtype=np.intp), np.zeros(0, dtype=np.intp))  # fmt: skip
+            self._model = no_model()
             return
         cfg = agent.config
         self._kind = self._k.Q_LEARNING
