@@ -39,6 +39,34 @@ def test_a_run_is_the_same_whatever_its_batch_and_batch_size():
     assert alone.episodes == batched.episodes == split.episodes
 
 
+def test_a_run_gets_its_share_of_the_batch_wall_time(monkeypatch):
+    """Each stretch of wall time is split among the runs still running: runs done at t = 3 (one of three) and
+    t = 5 (the other two) get 3/3 = 1 and 1 + 2/2 = 2 seconds, 5 in all."""
+    from dpefe._src.experiments import runner
+
+    clock = iter([0.0, 3.0, 5.0])
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: next(clock))
+    tally = runner._Tally([10, 11, 12], {}, None, None)
+    done = np.ones(3, dtype=bool)
+    tally.end(np.array([1]), (done, done, ~done), episodes=1)
+    tally.end(np.array([0, 2]), (done, done, ~done), episodes=1)
+    assert {r.seed: r.seconds for r in tally.results()} == {10: 2.0, 11: 1.0, 12: 2.0}
+
+
+def test_the_runs_of_a_batch_add_up_to_its_wall_time():
+    import time
+
+    from dpefe import run_batch
+
+    seeds = [0, 1, 2, 3]
+    for _ in range(2):  # the first compiles
+        agent = build_agent("dpefe", TASK, seeds)
+        begin = time.perf_counter()
+        results = run_batch(GridWorldVectorEnv(TASK, 4), agent, seeds=seeds, env_seeds=seeds, episodes=3)
+        wall = time.perf_counter() - begin
+    assert 0 < min(r.seconds for r in results) and sum(r.seconds for r in results) <= wall
+
+
 def test_different_seeds_give_different_runs():
     a, b = _run("random", [0, 1], episodes=3)
     assert [e.start for e in a.episodes] != [e.start for e in b.episodes] or a.episodes != b.episodes

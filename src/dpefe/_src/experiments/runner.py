@@ -26,8 +26,9 @@ __all__ = ["run_batch", "run_seeds", "RunResult"]
 
 @dataclass(frozen=True)
 class RunResult:
-    """One finished run: its episodes, its share of the batch's wall time, its agent-steps and (if kept) the
-    agent's final preference ``C [O]``."""
+    """One finished run: its episodes, its share of the batch's wall time (each stretch of the batch's wall time
+    split evenly among the runs still running then, so that a batch's runs add up to its wall time), its
+    agent-steps and (if kept) the agent's final preference ``C [O]``."""
 
     seed: int
     episodes: list[EpisodeRow]
@@ -215,7 +216,8 @@ class _Tally:
         self, seeds: Sequence[int], info: dict, on_run: Callable[[RunResult], None] | None, keep: Agent | None
     ) -> None:
         N = len(seeds)
-        self.seeds, self.on_run, self.keep, self.begin = seeds, on_run, keep, time.perf_counter()
+        self.seeds, self.on_run, self.keep = seeds, on_run, keep
+        self.clock, self.share = time.perf_counter(), 0.0  # the share of the wall time of a run still running
         self.goal = np.array(info.get("goal", np.full(N, -1)))
         self.start = np.array(info.get("state", np.full(N, -1)))
         self.steps = np.zeros(N, dtype=np.int64)
@@ -244,10 +246,13 @@ class _Tally:
         self.steps[ended] = 0
         self.score[ended] = 0.0
         finished = ended[self.done[ended] >= episodes]
+        if finished.size:
+            now = time.perf_counter()
+            self.share += (now - self.clock) / (len(self.seeds) - len(self._results))
+            self.clock = now
         for n in finished:
-            seconds = (time.perf_counter() - self.begin) / len(self.seeds)
             C = None if self.keep is None else np.array(self.keep.C[n])  # type: ignore[attr-defined]
-            self._results[n] = RunResult(int(self.seeds[n]), self.history[n], seconds, int(self.total[n]), C)
+            self._results[n] = RunResult(int(self.seeds[n]), self.history[n], self.share, int(self.total[n]), C)
             if self.on_run is not None:
                 self.on_run(self._results[n])
         return finished, ended[self.done[ended] < episodes]
