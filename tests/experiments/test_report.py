@@ -9,7 +9,7 @@ from dpefe import Experiment
 from dpefe._src.cli import main
 from dpefe._src.experiments.export import EPISODE_COLUMNS, export_csv
 from dpefe._src.experiments.orchestration import run_experiments
-from dpefe._src.experiments.report import judge_claims, score_table, write_report
+from dpefe._src.experiments.report import cost_table, judge_claims, score_table, write_report
 from dpefe._src.experiments.store import ResultsStore
 from dpefe._src.experiments.summary import summarise
 
@@ -40,6 +40,18 @@ def test_the_table_gives_episodes_1_10_11_last_and_the_last_ten_with_standard_er
     assert cells[7].startswith(f"{last10.mean():.3f} ± {last10.std(ddof=1) / np.sqrt(3):.3f}")
 
 
+def test_the_cost_table_adds_up_the_runs_steps_and_seconds(store):
+    lines = cost_table(store).splitlines()
+    assert len(lines) == 2 + 2 * len(AGENTS) + 1
+    runs = [r for r in store.runs("moving") if r["agent"] == "aif-t1"]
+    row = next(line for line in lines if line.startswith("| moving | aif-t1 |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    steps, seconds = sum(r["steps"] for r in runs), sum(r["seconds"] for r in runs)
+    assert cells[2:] == ["3", f"{steps:,}", f"{seconds:,.0f}", f"{steps / seconds:,.0f}"]
+    everything = store.runs()
+    assert lines[-1].startswith(f"| all | | {len(everything)} | {sum(r['steps'] for r in everything):,} |")
+
+
 def test_every_claim_is_judged_with_its_rule_and_numbers(store):
     claims = judge_claims(store)
     assert len(claims) == 4
@@ -60,6 +72,7 @@ def test_the_report_holds_claims_table_figures_and_settings(store, tmp_path):
     text = path.read_text()
     assert text.startswith("# Small")
     assert "## The paper's claims on these numbers" in text and text.count("Rule:") == 4
+    assert "## Computation" in text and cost_table(store) in text
     assert "![fixed-performance](figures/fixed-performance.png)" in text
     assert "goal moves every 10 episodes (told)" in text and "dpefe: paper preset, horizon=30; moved goal told" in text
     assert "q-learning: paper preset, preset defaults; moved goal discovered" in text

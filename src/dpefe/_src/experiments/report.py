@@ -22,7 +22,7 @@ from .files import replacing
 from .store import ResultsStore
 from .summary import AgentSummary, summarise
 
-__all__ = ["write_report", "score_table", "judge_claims", "Claim"]
+__all__ = ["write_report", "score_table", "cost_table", "judge_claims", "Claim"]
 
 #: How many standard errors two means may differ by and still be "at par".
 PAR_SE = 2.0
@@ -65,6 +65,31 @@ def score_table(store: ResultsStore) -> str:
             tail = f"{_cell(*s.window(max(1, E - 9), E))} (eps. {max(1, E - 9)}-{E})"
             lines.append(f"| {name} | {label} | {s.seeds} | " + " | ".join(cells) + f" | {last} | {tail} |")
     return "\n".join(lines)
+
+
+def cost_table(store: ResultsStore) -> str:
+    """The markdown table of what the finished runs cost, per experiment and agent: agent-steps, worker seconds
+    (the runs' shares of their batches' wall time) and agent-steps per worker second; a last row for all."""
+    rows: dict[tuple[str, str], list[float]] = {}
+    for r in store.runs():
+        if r["status"] == "finished":
+            cost = rows.setdefault((r["experiment"], r["agent"]), [0, 0, 0.0])
+            cost[0], cost[1], cost[2] = cost[0] + 1, cost[1] + r["steps"], cost[2] + r["seconds"]
+    lines = [
+        "| experiment | agent | runs | agent-steps | worker seconds | agent-steps per worker second |",
+        "|---|---|---|---|---|---|",
+    ]
+    total = [0, 0, 0.0]
+    for (experiment, agent), (runs, steps, seconds) in rows.items():
+        lines.append(f"| {experiment} | {agent} | {runs} | {steps:,} | {seconds:,.0f} | {_rate(steps, seconds)} |")
+        total = [total[0] + runs, total[1] + steps, total[2] + seconds]
+    runs, steps, seconds = total
+    lines.append(f"| all | | {runs} | {steps:,} | {seconds:,.0f} | {_rate(steps, seconds)} |")
+    return "\n".join(lines)
+
+
+def _rate(steps: int, seconds: float) -> str:
+    return f"{steps / seconds:,.0f}" if seconds > 0 else "-"
 
 
 def _mean_se(s: AgentSummary, episodes: Sequence[int]) -> tuple[float, float]:
@@ -190,6 +215,13 @@ def _maze_settings(name: str, c: dict) -> str:
     )
 
 
+_COST_NOTE = (
+    "What the runs cost: a batch's wall time is shared among its runs (each stretch split evenly among the runs "
+    "still running), so the worker seconds of an experiment add up to the time its batches kept a worker busy; "
+    "with several workers the wall time is about their sum over the number of workers."
+)
+
+
 def write_report(store: ResultsStore, path: str | Path, figures: Mapping[str, Sequence[Path]], *, title: str) -> Path:
     """Write the report to ``path`` (atomically: a full disk raises one ``ConfigError`` and leaves the report there
     before as it was) and return it; ``figures`` are the PNG/SVG paths by figure."""
@@ -208,6 +240,7 @@ def write_report(store: ResultsStore, path: str | Path, figures: Mapping[str, Se
     for claim in judge_claims(store):
         parts += [f"- {claim.text}: {verdict[claim.held]}. Rule: {claim.rule}. {claim.evidence}.", ""]
     parts += ["## Scores", "", "Mean total score per episode over seeds, ± its standard error.", "", score_table(store)]
+    parts += ["", "## Computation", "", _COST_NOTE, "", cost_table(store)]
     parts += ["", "## Figures", ""]
     for png in pngs:
         rel = os.path.relpath(png, path.parent)
