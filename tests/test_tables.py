@@ -30,6 +30,20 @@ def test_a_table_from_dense_matrices_gives_them_back():
     assert np.all(plain.base == 0) and plain.width == 7
 
 
+def test_a_table_from_dense_matrices_is_the_same_converted_run_by_run(monkeypatch):
+    from dpefe._src import tables
+
+    rng = np.random.default_rng(4)
+    M = random_counts(rng, 6, 2, R=5)
+    M[3, :, 4, 1] = rng.random(6) + 1.0  # the widest column is in a later chunk
+    whole = ColumnTable.from_dense(M, background=True)
+    monkeypatch.setattr(tables, "_CHUNK_ENTRIES", 6 * 6 * 2 * 2)  # two runs at a time
+    chunked = ColumnTable.from_dense(M, background=True)
+    assert whole.width == chunked.width == 5
+    for name in ("base", "total", "fill", "idx", "val"):
+        np.testing.assert_array_equal(getattr(chunked, name), getattr(whole, name))
+
+
 def test_a_table_from_sparse_slices_holds_only_their_nonzeros():
     rng = np.random.default_rng(1)
     S, U = 9, 2

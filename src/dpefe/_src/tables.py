@@ -25,6 +25,9 @@ __all__ = ["ColumnTable"]
 
 _IDX = np.int32
 
+#: The most entries of a dense input that :meth:`ColumnTable.from_dense` converts at once (64 MB of float64).
+_CHUNK_ENTRIES = 8_000_000
+
 
 @dataclass(eq=False)
 class ColumnTable:
@@ -56,26 +59,41 @@ class ColumnTable:
     @classmethod
     def from_dense(cls, M: np.ndarray, *, background: bool) -> ColumnTable:
         """The table of dense matrices ``M [R, num_rows, *cols]``: each column's minimum as background (with
-        ``background``, else 0) and the entries above it in slots; ``total = 1``."""
+        ``background``, else 0) and the entries above it in slots; ``total = 1``. The runs are converted a few at a
+        time, so the temporaries stay near :data:`_CHUNK_ENTRIES` entries beside ``M`` and the table."""
         M = np.asarray(M, dtype=float)
         R, n = M.shape[0], M.shape[1]
         cols = M.shape[2:]
-        flat = np.moveaxis(M, 1, -1).reshape(R, -1, n)  # [R, C, n]
-        base = flat.min(axis=-1) if background else np.zeros(flat.shape[:2])
-        residual = flat - base[..., None]
-        nz = residual > 0
-        fill = nz.sum(axis=-1)
+        C = int(np.prod(cols, dtype=np.int64))
+        step = max(1, _CHUNK_ENTRIES // max(1, C * n))
+        chunks = [(lo, min(R, lo + step)) for lo in range(0, R, step)]
+
+        def residual(lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:  # [k, C, n] above the background [k, C]
+            flat = np.moveaxis(M[lo:hi], 1, -1).reshape(hi - lo, C, n)
+            floor = flat.min(axis=-1) if background else np.zeros(flat.shape[:2])
+            return flat - floor[..., None], floor
+
+        base = np.empty((R, C))
+        fill = np.empty((R, C), dtype=np.int64)
+        for lo, hi in chunks:
+            above, base[lo:hi] = residual(lo, hi)
+            fill[lo:hi] = (above > 0).sum(axis=-1)
         width = max(1, int(fill.max(initial=0)))
-        # The nonzeros of each column first, in index order: a stable sort of "is zero".
-        order = np.argsort(~nz, axis=-1, kind="stable")[..., :width]
-        val = np.take_along_axis(residual, order, axis=-1)
-        val[np.arange(width) >= fill[..., None]] = 0.0
+        idx = np.empty((R, C, width), dtype=_IDX)
+        val = np.empty((R, C, width))
+        for lo, hi in chunks:
+            above, _ = residual(lo, hi)
+            # The nonzeros of each column first, in index order: a stable sort of "is zero".
+            order = np.argsort(~(above > 0), axis=-1, kind="stable")[..., :width]
+            part = np.take_along_axis(above, order, axis=-1)
+            part[np.arange(width) >= fill[lo:hi, :, None]] = 0.0
+            idx[lo:hi], val[lo:hi] = order, part
         return cls(
             n,
             base.reshape(R, *cols),
             np.ones((R, *cols)),
             fill.reshape(R, *cols).astype(_IDX),
-            order.reshape(R, *cols, width).astype(_IDX),
+            idx.reshape(R, *cols, width),
             val.reshape(R, *cols, width),
         )
 

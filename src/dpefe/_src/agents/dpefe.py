@@ -152,10 +152,11 @@ class DPEFEAgent(ActiveInferenceAgent):
         if prior_seeds is None:
             prior_seeds = [RunSeeds(s).prior for s in seeds]
         prior = random_transition_prior(checks.seed_list(prior_seeds), S, U)
+        prior += 1e-16  # in place: the prior of 100 runs on the 31x31 maze is 700 MB
         logits = np.zeros(S)
         logits[goal] = 100.0
         model = GenerativeModel.create(
-            FullyObserved(S), Dirichlet.from_counts(prior + 1e-16, ndim=3, field="b", sparse=True), softmax(logits)
+            FullyObserved(S), Dirichlet.from_counts(prior, ndim=3, field="b", sparse=True), softmax(logits)
         )
         settings: dict[str, object] = dict(
             learning_rate=1.0,
