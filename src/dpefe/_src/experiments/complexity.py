@@ -83,9 +83,8 @@ def _against_states(largest_side: int) -> list[tuple[str, str, int, float | None
         slices = task.transition_slices()
         C = np.zeros(S)
         C[task.goal] = 1.0
-        seconds = _time(
-            lambda S=S, sl=slices, C=C: dp_efe(FullyObserved(S), sl, C, STATE_HORIZON), 1 if S > 20000 else 3
-        )
+        repeats = 1 if S > 20000 else 3 if S > 1000 else 9  # a plan of the small ones takes a millisecond or two
+        seconds = _time(lambda S=S, sl=slices, C=C: dp_efe(FullyObserved(S), sl, C, STATE_HORIZON), repeats)
         rows.append(("DPEFE", "states", S, seconds))
     return rows
 
