@@ -12,6 +12,8 @@ import numpy as np
 
 from dpefe import FullyObserved, GridTask, IntractableError, Maze, caif_efe, dp_efe, paper_task, si_efe
 from dpefe._src.maths import entropy, log_stable
+from dpefe._src.planning.dp import TablePlanner
+from dpefe._src.planning.inputs import shared_likelihood
 
 from .common import ratio, scaled, seconds, table
 from .stepping import Stepper
@@ -64,6 +66,24 @@ def bare_dense_loop(B, log_c, T, gamma=1.0) -> np.ndarray:
     return G
 
 
+def late_learning_table(task, slots: int, rng: np.random.Generator):
+    """A learned table as DPEFE holds one late in learning: a flat background plus ``slots`` counts per column, on
+    the ``slots`` states a three-step random walk from ``s`` is likeliest to reach (in a POMDP the counts spread
+    over the states the beliefs cover)."""
+    from dpefe._src.tables import ColumnTable
+
+    S, U = task.num_states, task.num_actions
+    B = task.transition_matrix()
+    walk = B.mean(axis=2)
+    reach = walk @ walk @ walk  # [S', S]
+    counts = np.full((1, S, S, U), 1e-3)
+    for u in range(U):
+        near = np.argsort(-(reach + B[:, :, u]), axis=0, kind="stable")[:slots]  # [slots, S]
+        counts[0, near, np.arange(S), u] += rng.random(near.shape) * 20.0
+    table = ColumnTable.from_dense(counts / counts.sum(axis=1, keepdims=True), background=True)
+    return table
+
+
 def replan(quick: bool) -> list[str]:
     task = paper_task("maze-31x31", stochastic=True)
     stepper = Stepper(task, "dpefe", 100)
@@ -85,8 +105,17 @@ def replan(quick: bool) -> list[str]:
     dense = scaled(seconds(lambda: dp_efe(A, B0, C, T, exploit_structure=False), max(2, repeats // 2)), 1e3)
     naive_T = 2
     naive = scaled(seconds(lambda: loop_transcription(A, B0, C, naive_T), 1, warmup=0), 1e3 * T / naive_T)
+    late, log_c = [], agent.log_C[:1]
+    for slots in (13, 25):
+        late_planner = TablePlanner(late_learning_table(task, slots, np.random.default_rng(0)), shared_likelihood(A, S))
+        late_plan = late_planner.plan
+        late.append(scaled(seconds(lambda p=late_plan: p(np.array([0]), log_c, T, 1.0, True, G), repeats), 1e3))
     rows = [
         ["table, 1 run", one.text("{:.2f}"), "1.00x"],
+        *[
+            [f"table, 1 run, {k} counts per column (late in learning)", m.text("{:.2f}"), ratio(m.median, one.median)]
+            for k, m in zip((13, 25), late, strict=True)
+        ],
         ["table, 100 runs in one call (per run)", batch.text("{:.2f}"), ratio(batch.median, one.median)],
         ["dense products (exploit_structure=False)", dense.text("{:.1f}"), ratio(dense.median, one.median)],
         [
