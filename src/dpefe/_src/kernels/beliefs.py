@@ -44,6 +44,7 @@ __all__ = [
     "reset",
     "one_step_efe",
     "one_step_one",
+    "plan_efe_one",
     "one_step_scratch",
     "plan_efe",
     "table_change",
@@ -378,19 +379,23 @@ def _transition_novelty(n, u, qs, supp, nsupp, bg, counts, r, bgp, nt, acc, touc
 @njit(cache=True)
 def plan_efe(rows, belief, G, step, out):  # pragma: no cover - compiled
     """``out[i, u] = sum_s qs[n, s] G[n, k, u, s]`` for ``n = rows[i]``, ``k = step[i]`` (eq. 34)."""
+    for i in range(rows.size):
+        plan_efe_one(rows[i], belief, G[rows[i], step[i]], out[i])
+
+
+@njit(cache=True, inline="always")
+def plan_efe_one(n, belief, g, out):  # pragma: no cover - compiled
+    """``out[u] = sum_s qs[n, s] g[u, s]`` for run ``n``'s belief and a plan's step ``g [U, S]`` (eq. 34), over
+    the belief's support (every state when it has a background)."""
     qs, supp, nsupp, bg = belief
     S = qs.shape[1]
-    U = G.shape[2]
-    for i in range(rows.size):
-        n = rows[i]
-        g = G[n, step[i]]
-        dense = bg[n] > 0.0
-        for u in range(U):
-            a = 0.0
-            for m in range(S if dense else nsupp[n]):
-                s = m if dense else supp[n, m]
-                a += qs[n, s] * g[u, s]
-            out[i, u] = a
+    dense = bg[n] > 0.0
+    for u in range(g.shape[0]):
+        a = 0.0
+        for m in range(S if dense else nsupp[n]):
+            s = m if dense else supp[n, m]
+            a += qs[n, s] * g[u, s]
+        out[u] = a
 
 
 @njit(cache=True)

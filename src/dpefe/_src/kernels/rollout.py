@@ -22,7 +22,7 @@ import math
 from numba import njit, prange
 
 from .actions import action_softmax_row
-from .beliefs import observe_one, observe_scratch, one_step_one, one_step_scratch
+from .beliefs import observe_one, observe_scratch, one_step_one, one_step_scratch, plan_efe_one
 from .grid import move_copy
 from .streams import sample_row
 from .tabular import epsilon_greedy_one, q_learn_one
@@ -306,12 +306,11 @@ def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, 
     G, clock = plans[0], plans[2]
     (learn, lr, a_kind, tol, alpha, note_change, replan_tolerance, replan, random_beyond, learns_goal, goal_doubt,
      uniform_log_c, log_floor) = settings  # fmt: skip
-    qs, supp, nsupp, bg = belief
     a_buf, a_next = agent_stream
     truncated = env[4]
     steps, score, actions, rewards = tally
     obs_scratch, values, p = scratch
-    T, U, S = G.shape[1], G.shape[2], G.shape[3]
+    T, U = G.shape[1], G.shape[2]
     for k in range(budget):
         if a_next[n] + 1 > a_buf.shape[1]:
             return AGENT_STREAM, k, 0
@@ -319,14 +318,7 @@ def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, 
             return ENV_STREAM, k, 0
         if _plan_is_stale(n, T, plans, version, replan, random_beyond):
             return PLAN, k, 0
-        step = min(clock[n], T - 1)
-        dense = bg[n] > 0.0
-        for u in range(U):  # eq. 34: sum_s qs[s] G[step, u, s] (SparseEngine.plan_efe)
-            a = 0.0
-            for m in range(S if dense else nsupp[n]):
-                s = m if dense else supp[n, m]
-                a += qs[n, s] * G[n, step, u, s]
-            values[u] = a
+        plan_efe_one(n, belief, G[n, min(clock[n], T - 1)], values)
         action_softmax_row(log_E, alpha, values, p)
         if clock[n] >= T:
             for u in range(U):
