@@ -143,3 +143,84 @@ def _point(S, s):
     q = np.zeros(S)
     q[s] = 1.0
     return q
+
+
+def _fresh_plan(table, lik, rows, log_c, T, ambiguity, novelty):
+    G = np.empty((table.runs, T, *table.cols[::-1]))
+    TablePlanner(table, lik, dirichlet=True).plan(rows, log_c, T, 1.0, ambiguity, G, novelty=novelty)
+    return G[rows]
+
+
+def test_a_planner_with_a_memo_recomputes_exactly_the_columns_that_changed():
+    rng = np.random.default_rng(11)
+    S, U, R, T = 9, 3, 4, 5
+    counts = random_counts(rng, S, U, R=R)
+    table = Dirichlet.from_counts(counts, ndim=3, sparse=True).table
+    A = 0.8 * np.eye(S) + 0.2 * np.roll(np.eye(S), 1, axis=0)  # a known, noisy likelihood
+    lik = shared_likelihood(A, S)
+    memo = TablePlanner(table, lik, dirichlet=True, memo=True)
+    log_c = np.log(rng.dirichlet(np.ones(S), size=R))
+    G = np.empty((R, T, U, S))
+
+    def check(rows, ambiguity=True, novelty=0.0):
+        memo.plan(rows, log_c[rows], T, 1.0, ambiguity, G, novelty=novelty)
+        np.testing.assert_array_equal(G[rows], _fresh_plan(table, lik, rows, log_c[rows], T, ambiguity, novelty))
+        if novelty == 0.0:  # against dense products
+            for n in rows:
+                want = dp_efe(A, table.mean()[n], None, T, log_C=log_c[n], exploit_structure=False, ambiguity=ambiguity)
+                np.testing.assert_allclose(G[n], want, rtol=1e-12, atol=1e-12)
+
+    everyone = np.arange(R)
+    check(everyone)
+    table.val[1, 2, 0, 0] += 0.5  # one count
+    table.total[1, 2, 0] += 0.5
+    check(everyone)
+    s, u = np.argwhere(table.fill[2] >= 2)[0]  # counts moved between two slots: the same total
+    table.val[2, s, u, 0] += table.val[2, s, u, 1] / 2
+    table.val[2, s, u, 1] /= 2
+    check(np.array([2, 0]))
+    table.idx[2, s, u, [0, 1]] = table.idx[2, s, u, [1, 0]]  # and between two states
+    check(np.array([2, 0]))
+    table.base[3, 0, 2] += 0.25  # the background of a column
+    table.total[3, 0, 2] += 0.25 * S
+    check(everyone)
+    f = table.fill[0, 5, 1]  # a new slot
+    if f == table.width:
+        table.grow(table.width + 1)
+    table.idx[0, 5, 1, f] = next(i for i in range(S) if i not in table.idx[0, 5, 1, :f])
+    table.val[0, 5, 1, f] = 2.0
+    table.fill[0, 5, 1] += 1
+    table.total[0, 5, 1] += 2.0
+    check(everyone)
+    table.grow(table.width + 3)  # the same columns, wider
+    check(everyone)
+    other = Dirichlet.from_counts(random_counts(rng, S, U, R=2), ndim=3, sparse=True).table
+    table.assign(np.array([1, 3]), other)  # whole runs replaced
+    check(everyone)
+    log_c[2] = np.log(rng.dirichlet(np.ones(S)))  # a new preference
+    check(everyone)
+    check(everyone, ambiguity=False)
+    check(everyone, novelty=0.5)
+    check(everyone, novelty=0.5)
+    check(np.array([0, 0]))  # the same row twice: planned without the memo
+    assert memo.nbytes > 0
+
+
+def test_a_planner_with_a_memo_takes_an_unchanged_column_from_it():
+    rng = np.random.default_rng(12)
+    S, U, T = 6, 2, 3
+    table = Dirichlet.from_counts(random_counts(rng, S, U, R=1), ndim=3, sparse=True).table
+    planner = TablePlanner(table, shared_likelihood(FullyObserved(S), S), dirichlet=True, memo=True)
+    log_c = np.log(rng.dirichlet(np.ones(S)))[None]
+    G = np.empty((1, T, U, S))
+    rows = np.array([0])
+    planner.plan(rows, log_c, T, 1.0, True, G)
+    terms = planner._memo._arrays[-1]
+    np.testing.assert_array_equal(terms[0], G[0, T - 1])
+    terms[0, 1, 4] = 123.0  # column (s = 4, u = 1) as it stands: the memo is trusted
+    terms[0, 0, 2] = 456.0
+    table.val[0, 2, 0, 0] += 1.0  # column (s = 2, u = 0) changes: recomputed
+    table.total[0, 2, 0] += 1.0
+    planner.plan(rows, log_c, T, 1.0, True, G)
+    assert G[0, T - 1, 1, 4] == 123.0
+    assert G[0, T - 1, 0, 2] != 456.0

@@ -110,7 +110,7 @@ class SparseEngine:
         self.supp = np.zeros((runs, S), dtype=np.int32)
         self.nsupp = np.zeros(runs, dtype=np.int32)
         self.bg = np.zeros(runs)
-        self.planner = TablePlanner(self.model, self.likelihood, dirichlet=self.counts is not None)
+        self.planner = TablePlanner(self.model, self.likelihood, dirichlet=self.counts is not None, memo=True)
 
     @staticmethod
     def _counts(B: object, runs: int) -> ColumnTable | None:
@@ -217,7 +217,7 @@ class SparseEngine:
     @property
     def nbytes(self) -> int:
         tables = {id(t): t.nbytes for t in (self.model, self.counts) if t is not None}
-        return sum(tables.values()) + sum(a.nbytes for a in self.belief)
+        return sum(tables.values()) + sum(a.nbytes for a in self.belief) + self.planner.nbytes
 
 
 def _runs_first(B: np.ndarray) -> np.ndarray:

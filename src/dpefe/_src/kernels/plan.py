@@ -20,7 +20,7 @@ __all__ = ["immediate_efe", "backward_induction"]
 
 
 @njit(cache=True, parallel=True)
-def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, out):  # pragma: no cover - compiled
+def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, memo, out):  # pragma: no cover - compiled
     """``out[i, u, s] = risk + ambiguity - novelty * novelty_B`` of ``B[:, s, u]`` of table row ``rows[i]``
     (``G[T-1]``); the plans run in parallel.
 
@@ -31,12 +31,18 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, ou
         h: ``[S]`` entropy of each column of ``A`` (zeros for ``A = I``).
         novelty: the weight of the novelty of each column (:func:`~dpefe._src.kernels.novelty.column_novelty`;
             the table then holds Dirichlet counts), 0 for none.
+        memo: the terms of each table row's last plan and the columns they came from (:func:`memo_arrays`),
+            or empty arrays for none. A column equal to its copy there, under the same ``lc``, ``with_ambiguity``
+            and ``novelty``, takes its term from the memo: the same numbers, as a term is a pure function of
+            them. ``rows`` must then differ from each other (each plan rewrites its row's memo).
     """
     base, total, fill, idx, val = table
+    m_valid, m_key, m_lc, m_base, m_total, m_start, m_idx, m_val, m_term = memo
     S, U = base.shape[1], base.shape[2]
     rsum = a_csc[3]
     O = lc.shape[1]
     sum_h = h.sum()
+    keep = m_valid.size > 0
     for i in prange(rows.size):
         q = np.zeros(O)
         mark = np.zeros(O, dtype=np.int8)
@@ -44,8 +50,17 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, ou
         r = rows[i]
         lci = lc[i]
         sums = preference_sums(lci, rsum, a_kind)
+        same = keep and m_valid[r] and m_key[r, 0] == with_ambiguity and m_key[r, 1] == novelty
+        if same:
+            for o in range(O):
+                if m_lc[r, o] != lci[o]:
+                    same = False
+                    break
         for s in range(S):
             for u in range(U):
+                if same and _column_as_memo(r, s, u, table, memo):
+                    out[i, u, s] = m_term[r, u, s]
+                    continue
                 inv = 1.0 / total[r, s, u]
                 x0 = base[r, s, u] * inv
                 ids, vs = idx[r, s, u], val[r, s, u]
@@ -56,6 +71,49 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, ou
                 if novelty > 0.0:
                     g -= novelty * column_novelty(base[r, s, u], total[r, s, u], fill[r, s, u], vs, S)
                 out[i, u, s] = g
+        if keep:
+            _remember(r, lci, with_ambiguity, novelty, table, out[i], memo)
+
+
+@njit(cache=True, inline="always")
+def _column_as_memo(r, s, u, table, memo):  # pragma: no cover - compiled
+    """Whether column ``(s, u)`` of table row ``r`` equals its copy in ``memo``, slot by slot."""
+    base, total, fill, idx, val = table
+    m_base, m_total, m_start, m_idx, m_val = memo[3], memo[4], memo[5], memo[6], memo[7]
+    c = s * base.shape[2] + u
+    lo, hi = m_start[r, c], m_start[r, c + 1]
+    if base[r, s, u] != m_base[r, c] or total[r, s, u] != m_total[r, c] or fill[r, s, u] != hi - lo:
+        return False
+    for j in range(hi - lo):
+        if idx[r, s, u, j] != m_idx[r, lo + j] or val[r, s, u, j] != m_val[r, lo + j]:
+            return False
+    return True
+
+
+@njit(cache=True)  # not inlined: inlined in the prange body, its last stores were lost (numba 0.68)
+def _remember(r, lci, with_ambiguity, novelty, table, terms, memo):  # pragma: no cover - compiled
+    """Copy table row ``r``'s columns (their slots one after another), ``lci`` and the plan's ``terms [U, S]``
+    into ``memo``."""
+    base, total, fill, idx, val = table
+    m_valid, m_key, m_lc, m_base, m_total, m_start, m_idx, m_val, m_term = memo
+    S, U = base.shape[1], base.shape[2]
+    n = 0
+    for s in range(S):
+        for u in range(U):
+            c = s * U + u
+            m_base[r, c] = base[r, s, u]
+            m_total[r, c] = total[r, s, u]
+            m_start[r, c] = n
+            for j in range(fill[r, s, u]):
+                m_idx[r, n] = idx[r, s, u, j]
+                m_val[r, n] = val[r, s, u, j]
+                n += 1
+            m_term[r, u, s] = terms[u, s]
+    m_start[r, S * U] = n
+    m_lc[r] = lci
+    m_key[r, 0] = with_ambiguity
+    m_key[r, 1] = novelty
+    m_valid[r] = True
 
 
 @njit(cache=True, parallel=True)

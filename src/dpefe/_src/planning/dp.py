@@ -213,9 +213,16 @@ def _with_table_rows(planner: TablePlanner, rows: np.ndarray) -> Plan:
 class TablePlanner:
     """DPEFE on a column table of transitions (:mod:`dpefe._src.kernels.plan`), with a likelihood shared by every
     run. An agent keeps one and plans its stale runs with it, in place. ``dirichlet``: the table holds the
-    Dirichlet counts of a learned ``B`` (whose novelty a plan may take), not a known ``B``."""
+    Dirichlet counts of a learned ``B`` (whose novelty a plan may take), not a known ``B``.
 
-    def __init__(self, table: ColumnTable, likelihood: SharedLikelihood, *, dirichlet: bool = False) -> None:
+    ``memo``: keep each table row's immediate terms and a copy of the columns they came from, so that a later
+    plan of the row recomputes only the columns that changed (between two plans of a learning agent a few
+    percent of them do). The plans are the same numbers either way; the memo costs a copy of the slots in use.
+    """
+
+    def __init__(
+        self, table: ColumnTable, likelihood: SharedLikelihood, *, dirichlet: bool = False, memo: bool = False
+    ) -> None:
         if len(table.cols) != 2:
             raise ModelError("B", f"a transition table has columns (S, U), got {table.cols}")
         from ..kernels.plan import backward_induction, immediate_efe
@@ -225,6 +232,12 @@ class TablePlanner:
         self.dirichlet = dirichlet
         self._immediate = immediate_efe
         self._backward = backward_induction
+        self._memo = _TermMemo() if memo else None
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the memo (the table is the caller's)."""
+        return 0 if self._memo is None else self._memo.nbytes
 
     def plan(
         self,
@@ -251,8 +264,49 @@ class TablePlanner:
         immediate = np.empty((rows.size, *t.cols[::-1]))
         lc = np.ascontiguousarray(log_c, dtype=float)
         eta = float(novelty) if self.dirichlet else 0.0
-        self._immediate(arrays, table_rows, lc, lik.kind, lik.csc, lik.h, bool(ambiguity), eta, immediate)
+        distinct = np.unique(table_rows).size == table_rows.size  # each plan rewrites its row's memo
+        memo = self._memo.arrays(t, table_rows, lc.shape[1]) if self._memo is not None and distinct else _NO_MEMO
+        self._immediate(arrays, table_rows, lc, lik.kind, lik.csc, lik.h, bool(ambiguity), eta, memo, immediate)
         self._backward(arrays, table_rows, immediate, int(T), float(gamma), G, np.asarray(rows, dtype=np.int64))
+
+
+class _TermMemo:
+    """The arrays of :func:`dpefe._src.kernels.plan.immediate_efe`'s memo for a table ``[R, S, U]``: per row, whether
+    it holds a plan, its ``(ambiguity, novelty)`` and ``log C``, and its columns' ``base``, ``total`` and slots
+    (one after another from ``start``) with their terms ``[U, S]``."""
+
+    def __init__(self) -> None:
+        self._arrays: tuple[np.ndarray, ...] | None = None
+
+    @property
+    def nbytes(self) -> int:
+        return 0 if self._arrays is None else sum(a.nbytes for a in self._arrays)
+
+    def arrays(self, table: ColumnTable, rows: np.ndarray, num_obs: int) -> tuple[np.ndarray, ...]:
+        """The memo, with room for the slots of the table rows ``rows``."""
+        R, (S, U) = table.runs, table.cols
+        if self._arrays is None:
+            C = S * U
+            self._arrays = (
+                np.zeros(R, dtype=bool), np.zeros((R, 2)), np.zeros((R, num_obs)), np.zeros((R, C)),
+                np.zeros((R, C)), np.zeros((R, C + 1), dtype=np.int64), np.zeros((R, 0), dtype=table.idx.dtype),
+                np.zeros((R, 0)), np.zeros((R, U, S)),
+            )  # fmt: skip
+        need = int(table.fill[rows].sum(axis=(1, 2)).max(initial=0))
+        room = self._arrays[6].shape[1]
+        if need > room:
+            extra = max(need, room + room // 4) - room
+            *head, idx, val, term = self._arrays
+            pad = ((0, 0), (0, extra))
+            self._arrays = (*head, np.pad(idx, pad), np.pad(val, pad), term)
+        return self._arrays
+
+
+#: No memo (:class:`TablePlanner`).
+_NO_MEMO = (
+    np.zeros(0, dtype=bool), np.zeros((0, 2)), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0)),
+    np.zeros((0, 0), dtype=np.int64), np.zeros((0, 0), dtype=np.int32), np.zeros((0, 0)), np.zeros((0, 0, 0)),
+)  # fmt: skip
 
 
 class _DensePlanner:
