@@ -94,9 +94,11 @@ def ambiguity(x0, idx, val, n, scale, h, sum_h):  # pragma: no cover - compiled
 
 @njit(cache=True, inline="always")
 def preference_sums(lc, rsum, a_kind):  # pragma: no cover - compiled
-    """``(sum_o log C_o, r . log C)`` of log-preferences ``lc [O]``, which the risks above take (the second only
-    for a known ``A``, ``a_kind`` 1, with row sums ``rsum``)."""
-    return lc.sum(), (np.dot(rsum, lc) if a_kind == 1 else 0.0)
+    """``(sum_o log C_o, r . log C)`` of log-preferences ``lc [O]``, which the risks above take: the first for
+    ``A = I`` (``a_kind`` 0), the second for a known ``A`` (``a_kind`` 1, with row sums ``rsum``); the other is 0."""
+    if a_kind == 1:
+        return 0.0, np.dot(rsum, lc)
+    return lc.sum(), 0.0
 
 
 @njit(cache=True, inline="always")
