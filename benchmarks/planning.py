@@ -8,14 +8,16 @@ from __future__ import annotations
 
 import tracemalloc
 
+import numba
 import numpy as np
 
 from dpefe import FullyObserved, GridTask, IntractableError, Maze, caif_efe, dp_efe, paper_task, si_efe
 from dpefe._src.maths import entropy, log_stable
 from dpefe._src.planning.dp import TablePlanner
 from dpefe._src.planning.inputs import shared_likelihood
+from dpefe._src.timing import wall_seconds
 
-from .common import ratio, scaled, seconds, table
+from .common import Measure, ratio, scaled, seconds, table
 from .stepping import Stepper
 
 
@@ -89,14 +91,14 @@ def replan(quick: bool) -> list[str]:
     stepper = Stepper(task, "dpefe", 100)
     stepper.advance(300 if quick else 1500)
     agent, T = stepper.agent, 80
-    planner = stepper.timer.inner
+    lik = stepper.timer.inner.likelihood
+    planner = TablePlanner(agent.engine.model, lik, dirichlet=True)  # no memo: every column computed
     G = np.empty((100, T, task.num_actions, task.num_states))
     repeats = 3 if quick else 7
 
     def plan(rows):
         return lambda: planner.plan(rows, agent.log_C[rows], T, 1.0, True, G)
 
-    one = scaled(seconds(plan(np.array([0])), repeats), 1e3)
     batch = scaled(seconds(plan(np.arange(100)), max(2, repeats // 2)), 1e3 / 100)
     S = task.num_states
     B0 = agent.B[0]
@@ -106,15 +108,34 @@ def replan(quick: bool) -> list[str]:
     naive_T = 2
     naive = scaled(seconds(lambda: loop_transcription(A, B0, C, naive_T), 1, warmup=0), 1e3 * T / naive_T)
     late, log_c = [], agent.log_C[:1]
-    for slots in (13, 25):
-        late_planner = TablePlanner(late_learning_table(task, slots, np.random.default_rng(0)), shared_likelihood(A, S))
-        late_plan = late_planner.plan
-        late.append(scaled(seconds(lambda p=late_plan: p(np.array([0]), log_c, T, 1.0, True, G), repeats), 1e3))
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)  # one run's plan on one thread, as the runner's workers make it
+    try:
+        one = scaled(seconds(plan(np.array([0])), repeats), 1e3)
+        cold, recalled = _after_learning(stepper, lik, T, G, repeats)
+        for slots in (13, 25):
+            late_table = late_learning_table(task, slots, np.random.default_rng(0))
+            late_plan = TablePlanner(late_table, shared_likelihood(A, S)).plan
+            late.append(scaled(seconds(lambda p=late_plan: p(np.array([0]), log_c, T, 1.0, True, G), repeats), 1e3))
+        late_memo = _late_with_memo(task, shared_likelihood(A, S), log_c, T, G, repeats)
+    finally:
+        numba.set_num_threads(threads)
     rows = [
         ["table, 1 run", one.text("{:.2f}"), "1.00x"],
+        ["table, 1 run, 80 steps after its last plan", cold.text("{:.2f}"), ratio(cold.median, one.median)],
+        [
+            "table, 1 run, 80 steps after its last plan, memo",
+            recalled.text("{:.2f}"),
+            ratio(recalled.median, one.median),
+        ],
         *[
             [f"table, 1 run, {k} counts per column (late in learning)", m.text("{:.2f}"), ratio(m.median, one.median)]
             for k, m in zip((13, 25), late, strict=True)
+        ],
+        [
+            f"table, 1 run, 13 counts per column, {LATE_CHANGED:.1%} of its columns changed since its last plan, memo",
+            late_memo.text("{:.2f}"),
+            ratio(late_memo.median, one.median),
         ],
         ["table, 100 runs in one call (per run)", batch.text("{:.2f}"), ratio(batch.median, one.median)],
         ["dense products (exploit_structure=False)", dense.text("{:.1f}"), ratio(dense.median, one.median)],
@@ -126,9 +147,50 @@ def replan(quick: bool) -> list[str]:
     ]
     title = (
         f"one DPEFE re-plan with a learned model, 31x31 stochastic maze ({S} states, paper A), T = {T}, "
-        f"after {agent.total_steps[0]:,} steps of learning; ms per run"
+        f"after {agent.total_steps[0]:,} steps of learning; ms per run; one run's plans on one thread (as the "
+        "runner's workers make them), 100 runs' on all"
     )
     return [table(title, ["plan", "ms", "vs table, 1 run"], rows)]
+
+
+#: The share of a run's columns that changed between two of its plans, measured on the 31x31 POMDP (2 runs of
+#: DPEFE, 2,257 plans over 4 episodes: median 3.6%, 99th percentile 5.8%).
+LATE_CHANGED = 0.036
+
+
+def _late_with_memo(task, likelihood, log_c: np.ndarray, T: int, G: np.ndarray, repeats: int) -> Measure:
+    """ms of a plan with a memo on a late-in-learning table (13 counts per column) of which :data:`LATE_CHANGED`
+    of the columns, drawn at random, gained a count since the last plan."""
+    rng = np.random.default_rng(1)
+    table = late_learning_table(task, 13, np.random.default_rng(0))
+    planner = TablePlanner(table, likelihood, dirichlet=True, memo=True)
+    row = np.array([0])
+    planner.plan(row, log_c, T, 1.0, True, G)
+    columns = table.fill[0].size
+    times = []
+    for _ in range(repeats):
+        for c in rng.choice(columns, size=round(LATE_CHANGED * columns), replace=False):
+            s, u = np.unravel_index(c, table.fill[0].shape)
+            table.val[0, s, u, 0] += 0.5
+            table.total[0, s, u] += 0.5
+        times.append(wall_seconds(lambda: planner.plan(row, log_c, T, 1.0, True, G), 1, warmup=0)[0])
+    return scaled(Measure(tuple(times)), 1e3)
+
+
+def _after_learning(stepper: Stepper, likelihood, T: int, G: np.ndarray, repeats: int) -> tuple[Measure, Measure]:
+    """ms of a plan of run 0 made 80 steps of learning after the last, as agents plan: ``(without a memo, with
+    one)``. With the memo only the columns the run's beliefs visited since are computed. Each plan follows 80
+    steps of the 100 runs, so both start with the table out of the cache."""
+    agent = stepper.agent
+    planners = [TablePlanner(agent.engine.model, likelihood, dirichlet=True, memo=memo) for memo in (False, True)]
+    row = np.array([0])
+    times: tuple[list[float], list[float]] = ([], [])
+    for planner, out in zip(planners, times, strict=True):
+        planner.plan(row, agent.log_C[row], T, 1.0, True, G)
+        for _ in range(repeats):
+            stepper.advance(80)
+            out.append(wall_seconds(lambda p=planner: p.plan(row, agent.log_C[row], T, 1.0, True, G), 1, warmup=0)[0])
+    return scaled(Measure(tuple(times[0])), 1e3), scaled(Measure(tuple(times[1])), 1e3)
 
 
 def _ms(m) -> str:
