@@ -4,6 +4,8 @@ not: the digamma function and the novelty of Dirichlet columns stored as a backg
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.special import digamma as scipy_digamma
@@ -14,6 +16,7 @@ from dpefe._src.envs.rules import outcome_tables, step_cells
 from dpefe._src.kernels.grid import step_copies
 from dpefe._src.kernels.novelty import column_novelty, digamma
 from dpefe._src.kernels.streams import sample_rows
+from dpefe._src.kernels.vexp import EXP_NEG_LIMIT, exp_neg
 from dpefe._src.seeds import sample_categorical
 from dpefe._src.tables import ColumnTable
 
@@ -165,3 +168,17 @@ def test_compiled_column_novelty_is_the_dense_sum_of_weights(base):
     )  # fmt: skip
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
     assert want.min() > 0
+
+
+def test_the_vectorised_exp_is_libms_to_one_unit_in_the_last_place():
+    rng = np.random.default_rng(7)
+    d = np.concatenate([rng.random(20_000) * EXP_NEG_LIMIT, rng.random(5_000) * 1e-3, rng.random(5_000) * 40])
+    d = np.concatenate([d, [0.0, -0.0, 5e-324, 1e-300, np.log(2.0), 0.5 * np.log(2.0), 707.999]])
+    out, bits = np.empty_like(d), np.empty(d.size, dtype=np.int64)
+    exp_neg(d, out, bits)
+    want = np.array([math.exp(-x) for x in d])
+    assert np.all(np.abs(out - want) <= np.spacing(want))
+    assert out[-7] == 1.0 and out[-6] == 1.0  # exp(0) exactly: a tie weighs 1
+    beyond = np.array([EXP_NEG_LIMIT, 745.0, 1e6, np.inf, np.nan, -1.0])
+    exp_neg(beyond, beyond, np.empty(beyond.size, dtype=np.int64))  # in place
+    assert np.all(beyond == 0.0)

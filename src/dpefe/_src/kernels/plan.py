@@ -8,13 +8,12 @@ table row of the ``i``-th plan (0 for a table shared by every run).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
 from .efe import preference_sums, state_efe
 from .novelty import column_novelty
+from .vexp import exp_neg
 
 __all__ = ["immediate_efe", "backward_induction"]
 
@@ -158,32 +157,17 @@ def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: 
     """eq. 32 on one run's compacted table: ``G [T, U, S]`` from ``immediate [U, S]``."""
     U, S = immediate.shape
     v = np.empty(S)
+    scratch = (
+        np.empty(S),
+        np.empty(S, dtype=np.int64),
+        np.empty(U * S),
+        np.empty(U * S),
+        np.empty(U * S, dtype=np.int64),
+    )
     G[horizon - 1] = immediate
     for k in range(horizon - 2, -1, -1):
-        later = G[k + 1]
+        vsum = _expected_values(G[k + 1], gamma, v, scratch)
         now = G[k]
-        vsum = 0.0
-        for s in range(S):  # V_{k+1}[s] = E_{Q(u|s)} G[k+1, u, s], Q = softmax(-gamma G)
-            m = later[0, s]
-            best = 0
-            for u in range(1, U):
-                if later[u, s] < m:
-                    m = later[u, s]
-                    best = u
-            num = m
-            den = 1.0
-            for u in range(U):
-                if u != best:
-                    d = gamma * (later[u, s] - m)
-                    if d == 0.0:  # a tie (the columns no count has reached): exp(0) = 1
-                        den += 1.0
-                        num += later[u, s]
-                    elif d < 745.0:  # beyond, exp(-d) is 0 in double precision
-                        w = math.exp(-d)
-                        den += w
-                        num += w * later[u, s]
-            v[s] = num / den
-            vsum += v[s]
         for u in range(U):
             for s in range(S):
                 c = u * S + s
@@ -191,3 +175,42 @@ def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: 
                 for j in range(start[c], start[c + 1]):
                     a += cval[j] * v[cidx[j]]
                 now[u, s] = immediate[u, s] + x0[u, s] * vsum + a
+
+
+@njit(cache=True, inline="always")
+def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
+    """``v[s] = E_{Q(u|s)} later[u, s]`` with ``Q = softmax(-gamma later[:, s])`` for ``later [U, S]``; returns
+    ``sum(v)``.
+
+    Each state's expectation is its best action's value plus the weighted others,
+    ``(m + sum_{u != best} w_u later[u, s]) / (1 + sum_{u != best} w_u)`` with ``w_u = exp(-gamma (later[u, s] - m))``
+    (a tie weighs exactly 1). The weights of a step are computed in one vectorised pass (:func:`exp_neg`); those
+    beyond :data:`~dpefe._src.kernels.vexp.EXP_NEG_LIMIT` (below 3.3e-308) are 0.
+    """
+    U, S = later.shape
+    m, best, d, w, bits = scratch
+    for s in range(S):
+        m[s] = later[0, s]
+        best[s] = 0
+    for u in range(1, U):
+        for s in range(S):
+            x = later[u, s]
+            lower = x < m[s]
+            m[s] = x if lower else m[s]
+            best[s] = u if lower else best[s]
+    for u in range(U):
+        for s in range(S):
+            d[u * S + s] = gamma * (later[u, s] - m[s])
+    exp_neg(d, w, bits)  # not in place: the loops vectorise only on distinct arrays
+    vsum = 0.0
+    for s in range(S):
+        num = m[s]
+        den = 1.0
+        for u in range(U):
+            if u != best[s]:
+                wu = w[u * S + s]
+                den += wu
+                num += wu * later[u, s] if wu > 0.0 else 0.0
+        v[s] = num / den
+        vsum += v[s]
+    return vsum
