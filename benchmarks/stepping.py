@@ -36,6 +36,10 @@ class PlanTimer:
         self.seconds += time.perf_counter() - start
         self.calls += 1
 
+    @property
+    def nbytes(self) -> int:
+        return self.inner.nbytes
+
 
 class Stepper:
     """``runs`` runs of agent ``name`` on ``task``, stepped as the runner steps them."""

@@ -30,10 +30,11 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, me
         h: ``[S]`` entropy of each column of ``A`` (zeros for ``A = I``).
         novelty: the weight of the novelty of each column (:func:`~dpefe._src.kernels.novelty.column_novelty`;
             the table then holds Dirichlet counts), 0 for none.
-        memo: the terms of each table row's last plan and the columns they came from (:func:`memo_arrays`),
-            or empty arrays for none. A column equal to its copy there, under the same ``lc``, ``with_ambiguity``
-            and ``novelty``, takes its term from the memo: the same numbers, as a term is a pure function of
-            them. ``rows`` must then differ from each other (each plan rewrites its row's memo).
+        memo: the terms of each table row's last plan and the columns they came from (the arrays of
+            :class:`~dpefe._src.planning.dp._TermMemo`), or empty arrays for none. A column equal to its copy
+            there, under the same ``lc``, ``with_ambiguity`` and ``novelty``, takes its term from the memo: the
+            same numbers, as a term is a pure function of them. ``rows`` must then differ from each other (each
+            plan rewrites its row's memo).
     """
     base, total, fill, idx, val = table
     m_valid, m_key, m_lc, m_base, m_total, m_start, m_idx, m_val, m_term = memo
