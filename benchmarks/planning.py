@@ -99,6 +99,7 @@ def replan(quick: bool) -> list[str]:
     def plan(rows):
         return lambda: planner.plan(rows, agent.log_C[rows], T, 1.0, True, G)
 
+    learned = int(agent.total_steps[0])  # the later rows of 80 steps each learn on from here
     batch = scaled(seconds(plan(np.arange(100)), max(2, repeats // 2)), 1e3 / 100)
     S = task.num_states
     B0 = agent.B[0]
@@ -147,7 +148,7 @@ def replan(quick: bool) -> list[str]:
     ]
     title = (
         f"one DPEFE re-plan with a learned model, 31x31 stochastic maze ({S} states, paper A), T = {T}, "
-        f"after {agent.total_steps[0]:,} steps of learning; ms per run; one run's plans on one thread (as the "
+        f"after {learned:,} steps of learning; ms per run; one run's plans on one thread (as the "
         "runner's workers make them), 100 runs' on all"
     )
     return [table(title, ["plan", "ms", "vs table, 1 run"], rows)]
