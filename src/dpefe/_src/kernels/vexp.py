@@ -24,10 +24,7 @@ _LN2_HI = 6.93147180369123816490e-01  # its low 32 bits are zero: k * _LN2_HI is
 _LN2_LO = 1.90821492927058770002e-10
 _SHIFTER = 6755399441055744.0  # 1.5 * 2^52: x + _SHIFTER rounds x to an integer held in the low bits
 _SHIFTER_BITS = 0x4338000000000000
-# 1/k!, k = 0..13 (module constants: numba folds them, where it loads a tuple's entries in the loop)
-_C0, _C1, _C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = (
-    1.0 / float(np.prod(np.arange(1, k + 1, dtype=float))) for k in range(14)
-)
+_SERIES = tuple(1.0 / float(np.prod(np.arange(1, k + 1, dtype=float))) for k in range(13, -1, -1))  # 1/k!, k = 13..0
 
 
 @njit(cache=True, fastmath={"contract"})  # fused multiply-adds in the series
@@ -48,20 +45,9 @@ def exp_neg(d, out, bits):  # pragma: no cover - compiled
         x = _clamped(di)
         k = float((bits[i] >> 52) - 1023)
         r = (x - k * _LN2_HI) - k * _LN2_LO
-        p = _C13
-        p = p * r + _C12
-        p = p * r + _C11
-        p = p * r + _C10
-        p = p * r + _C9
-        p = p * r + _C8
-        p = p * r + _C7
-        p = p * r + _C6
-        p = p * r + _C5
-        p = p * r + _C4
-        p = p * r + _C3
-        p = p * r + _C2
-        p = p * r + _C1
-        p = p * r + _C0
+        p = 0.0
+        for c in _SERIES:  # Horner's rule
+            p = p * r + c
         inside = (di < EXP_NEG_LIMIT) & (di >= 0.0)
         out[i] = p * scale[i] if inside else 0.0
 
