@@ -36,43 +36,47 @@ def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, me
             same numbers, as a term is a pure function of them. ``rows`` must then differ from each other (each
             plan rewrites its row's memo).
     """
-    base, total, fill, idx, val = table
-    m_valid, m_key, m_lc, m_base, m_total, m_start, m_idx, m_val, m_term = memo
-    S, U = base.shape[1], base.shape[2]
-    rsum = a_csc[3]
     O = lc.shape[1]
     sum_h = h.sum()
-    keep = m_valid.size > 0
+    keep = memo[0].size > 0
     for i in prange(rows.size):
-        q = np.zeros(O)
-        mark = np.zeros(O, dtype=np.int8)
-        touched = np.zeros(O, dtype=np.int64)
-        r = rows[i]
-        lci = lc[i]
-        sums = preference_sums(lci, rsum, a_kind)
-        same = keep and m_valid[r] and m_key[r, 0] == with_ambiguity and m_key[r, 1] == novelty
-        if same:
-            for o in range(O):
-                if m_lc[r, o] != lci[o]:
-                    same = False
-                    break
-        for s in range(S):
-            for u in range(U):
-                if same and _column_as_memo(r, s, u, table, memo):
-                    out[i, u, s] = m_term[r, u, s]
-                    continue
-                inv = 1.0 / total[r, s, u]
-                x0 = base[r, s, u] * inv
-                ids, vs = idx[r, s, u], val[r, s, u]
-                g = state_efe(
-                    x0, ids, vs, fill[r, s, u], inv, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, mark,
-                    touched,
-                )  # fmt: skip
-                if novelty > 0.0:
-                    g -= novelty * column_novelty(base[r, s, u], total[r, s, u], fill[r, s, u], vs, S)
-                out[i, u, s] = g
+        scratch = (np.zeros(O), np.zeros(O, dtype=np.int8), np.zeros(O, dtype=np.int64))
+        _immediate_one(table, rows[i], lc[i], a_kind, a_csc, h, sum_h, with_ambiguity, novelty, memo, keep, scratch,
+                       out[i])  # fmt: skip
         if keep:
-            _remember(r, lci, with_ambiguity, novelty, table, out[i], memo)
+            _remember(rows[i], lc[i], with_ambiguity, novelty, table, out[i], memo)
+
+
+@njit(cache=True, _nrt=False)  # no reference counts (see kernels.rollout): each column's calls counted their arrays
+def _immediate_one(table, r, lci, a_kind, a_csc, h, sum_h, with_ambiguity, novelty, memo, keep, scratch, out):  # noqa: E501  # pragma: no cover
+    """:func:`immediate_efe` of table row ``r`` under ``lci [O]`` into ``out [U, S]``; ``scratch`` the zero
+    arrays ``(q, mark, touched)`` of :func:`~dpefe._src.kernels.efe.risk_csc`, left zero."""
+    base, total, fill, idx, val = table
+    m_valid, m_key, m_lc, m_term = memo[0], memo[1], memo[2], memo[8]
+    q, mark, touched = scratch
+    S, U = base.shape[1], base.shape[2]
+    sums = preference_sums(lci, a_csc[3], a_kind)
+    same = keep and m_valid[r] and m_key[r, 0] == with_ambiguity and m_key[r, 1] == novelty
+    if same:
+        for o in range(lci.size):
+            if m_lc[r, o] != lci[o]:
+                same = False
+                break
+    for s in range(S):
+        for u in range(U):
+            if same and _column_as_memo(r, s, u, table, memo):
+                out[u, s] = m_term[r, u, s]
+                continue
+            inv = 1.0 / total[r, s, u]
+            x0 = base[r, s, u] * inv
+            ids, vs = idx[r, s, u], val[r, s, u]
+            g = state_efe(
+                x0, ids, vs, fill[r, s, u], inv, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, mark,
+                touched,
+            )  # fmt: skip
+            if novelty > 0.0:
+                g -= novelty * column_novelty(base[r, s, u], total[r, s, u], fill[r, s, u], vs, S)
+            out[u, s] = g
 
 
 @njit(cache=True, inline="always")
@@ -90,7 +94,7 @@ def _column_as_memo(r, s, u, table, memo):  # pragma: no cover - compiled
     return True
 
 
-@njit(cache=True)  # not inlined: inlined in the prange body, its last stores were lost (numba 0.68)
+@njit(cache=True, _nrt=False)  # not inlined: inlined in the prange body, its last stores were lost (numba 0.68)
 def _remember(r, lci, with_ambiguity, novelty, table, terms, memo):  # pragma: no cover - compiled
     """Copy table row ``r``'s columns (their slots one after another), ``lci`` and the plan's ``terms [U, S]``
     into ``memo``."""
@@ -110,7 +114,8 @@ def _remember(r, lci, with_ambiguity, novelty, table, terms, memo):  # pragma: n
                 n += 1
             m_term[r, u, s] = terms[u, s]
     m_start[r, S * U] = n
-    m_lc[r] = lci
+    for o in range(lci.size):
+        m_lc[r, o] = lci[o]
     m_key[r, 0] = with_ambiguity
     m_key[r, 1] = novelty
     m_valid[r] = True

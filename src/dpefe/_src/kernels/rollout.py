@@ -69,23 +69,26 @@ def advance_aif_grid(rows, budget, threads, belief, model, counts, runs, setting
             its count update needs.
     """
     chunks = max(1, min(rows.size, threads))
+    S = belief[0].shape[1]
     for c in prange(chunks):
+        scratch = (
+            one_step_scratch(S, runs[4].shape[1]),
+            observe_scratch(S, counts[3].shape[-1]),
+            log_E.copy(),
+            log_E.copy(),
+        )
         _advance_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, budget, belief, model, counts,
                       runs, settings, log_E, a_rows, lik_csc, lik_h, agent_stream, env, tables, world, env_stream,
-                      tally, out)  # fmt: skip
+                      tally, out, scratch)  # fmt: skip
 
 
-@njit(cache=True)
+#: The step loops below are compiled without numba's reference counting (``_nrt=False``). With it, each inlined
+#: helper counted every array of the tuples it was handed, about 400 atomic updates an AIF (T = 1) step (12% of
+#: its time); the loops allocate nothing, so the count has nothing to guard. Their callers allocate the scratch.
+@njit(cache=True, _nrt=False)
 def _advance_rows(rows, lo, hi, budget, belief, model, counts, runs, settings, log_E, a_rows, lik_csc, lik_h,
-                  agent_stream, env, tables, world, env_stream, tally, out):  # fmt: skip  # pragma: no cover
+                  agent_stream, env, tables, world, env_stream, tally, out, scratch):  # fmt: skip  # pragma: no cover
     """:func:`advance_aif_grid` for ``rows[lo:hi]``."""
-    S = belief[0].shape[1]
-    scratch = (
-        one_step_scratch(S, runs[4].shape[1]),
-        observe_scratch(S, counts[3].shape[-1]),
-        log_E.copy(),
-        log_E.copy(),
-    )
     arrays = (belief, model, counts, runs, log_E, a_rows, lik_csc, lik_h)
     for i in range(lo, hi):
         out[0][i], out[1][i], out[2][i] = _advance_one(
@@ -190,7 +193,7 @@ def advance_tabular_grid(rows, budget, threads, kind, Q, obs, settings, model, a
             )
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # as _advance_rows
 def _advance_tabular_one(n, budget, kind, Q, obs, settings, model, agent_stream, env, tables, world, env_stream,
                          tally):  # fmt: skip  # pragma: no cover
     """Advance run ``n`` of a tabular agent (:class:`~dpefe._src.agents.baselines.QLearningAgent`,
@@ -280,17 +283,18 @@ def advance_dpefe_grid(rows, budget, threads, belief, model, counts, runs, plans
             EPISODE; ``uniform_log_c = -log O`` and ``log_floor = log(1e-16)`` as numpy computes them.
     """
     chunks = max(1, min(rows.size, threads))
+    S = belief[0].shape[1]
     for c in prange(chunks):
+        scratch = (observe_scratch(S, counts[3].shape[-1]), log_E.copy(), log_E.copy())
         _advance_dpefe_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, budget, belief, model,
                             counts, runs, plans, settings, log_E, a_rows, agent_stream, env, tables, world,
-                            env_stream, tally, out)  # fmt: skip
+                            env_stream, tally, out, scratch)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _advance_dpefe_rows(rows, lo, hi, budget, belief, model, counts, runs, plans, settings, log_E, a_rows,
-                        agent_stream, env, tables, world, env_stream, tally, out):  # fmt: skip  # pragma: no cover
-    S = belief[0].shape[1]
-    scratch = (observe_scratch(S, counts[3].shape[-1]), log_E.copy(), log_E.copy())
+                        agent_stream, env, tables, world, env_stream, tally, out, scratch):  # fmt: skip  # noqa: E501  # pragma: no cover
+    """:func:`advance_dpefe_grid` for ``rows[lo:hi]`` (without reference counts, as :func:`_advance_rows`)."""
     for i in range(lo, hi):
         out[0][i], out[1][i], out[2][i] = _advance_dpefe_one(
             rows[i], budget, belief, model, counts, runs, plans, settings, log_E, a_rows, agent_stream, env, tables,
