@@ -181,15 +181,16 @@ def observe(rows, actions, obs, todo, belief, model, learn, counts, lr, a_kind, 
     chunks = stop.size
     for c in prange(chunks):
         lo, hi = c * todo.size // chunks, (c + 1) * todo.size // chunks
+        scratch = observe_scratch(belief[0].shape[1], counts[3].shape[-1])
         stop[c], need[c] = _observe_rows(
-            rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change
+            rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change, scratch
         )
 
 
-@njit(cache=True)
-def _observe_rows(rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change):  # noqa: E501  # pragma: no cover
+@njit(cache=True, _nrt=False)  # without reference counts, as the rollouts (kernels.rollout)
+def _observe_rows(rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change,
+                  scratch):  # fmt: skip  # pragma: no cover
     """:func:`observe` for ``todo[lo:hi]``; ``(-1, 0)`` when done, else ``(position in todo, slots needed)``."""
-    scratch = observe_scratch(belief[0].shape[1], counts[3].shape[-1])
     for p in range(lo, hi):
         i = todo[p]
         width, change[i] = observe_one(
@@ -299,9 +300,17 @@ def one_step_efe(rows, belief, model, lc, log_of_c, a_kind, a_csc, h, with_ambig
     sum_h = h.sum()
     for c in prange(chunks):
         scratch = one_step_scratch(belief[0].shape[1], lc.shape[1])
-        for i in range(c * rows.size // chunks, (c + 1) * rows.size // chunks):
-            one_step_one(rows[i], belief, model, lc, log_of_c, a_kind, a_csc, h, sum_h, with_ambiguity, novelty,
-                         scratch, out[i])  # fmt: skip
+        _one_step_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, belief, model, lc, log_of_c,
+                       a_kind, a_csc, h, sum_h, with_ambiguity, novelty, scratch, out)  # fmt: skip
+
+
+@njit(cache=True, _nrt=False)  # as _observe_rows
+def _one_step_rows(rows, lo, hi, belief, model, lc, log_of_c, a_kind, a_csc, h, sum_h, with_ambiguity, novelty,
+                   scratch, out):  # fmt: skip  # pragma: no cover
+    """:func:`one_step_efe` for ``rows[lo:hi]``."""
+    for i in range(lo, hi):
+        one_step_one(rows[i], belief, model, lc, log_of_c, a_kind, a_csc, h, sum_h, with_ambiguity, novelty, scratch,
+                     out[i])  # fmt: skip
 
 
 @njit(cache=True)
