@@ -67,7 +67,7 @@ def _predict(n, u, qs, supp, nsupp, bg, table, r, acc, mark, touched):  # pragma
         bgp += w * base[r, s, u] * inv
         wi = w * inv
         for j in range(fill[r, s, u]):
-            t = idx[r, s, u, j]
+            t = np.uint64(idx[r, s, u, j])  # unsigned: no negative-index wraparound
             if mark[t] == 0:
                 mark[t] = 1
                 touched[nt] = t

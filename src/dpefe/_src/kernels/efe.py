@@ -55,11 +55,12 @@ def risk_csc(x0, idx, val, n, scale, a_csc, lc, r_lc, q, mark, touched):  # prag
     """
     indptr, indices, data, rsum, log_r, stats = a_csc
     nt = 0
+    one = np.uint64(1)
     for j in range(n):
         w = scale * val[j]
-        s = idx[j]
-        for k in range(indptr[s], indptr[s + 1]):
-            o = indices[k]
+        s = np.uint64(idx[j])  # unsigned indices: no negative-index wraparound on every access
+        for k in range(np.uint64(indptr[s]), np.uint64(indptr[s + one])):
+            o = np.uint64(indices[k])
             if mark[o] == 0:
                 mark[o] = 1
                 touched[nt] = o

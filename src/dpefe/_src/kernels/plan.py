@@ -171,15 +171,16 @@ def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: 
         np.empty(U * S, dtype=np.int64),
     )
     G[horizon - 1] = immediate
+    one = np.uint64(1)
     for k in range(horizon - 2, -1, -1):
         vsum = _expected_values(G[k + 1], gamma, v, scratch)
         now = G[k]
         for u in range(U):
             for s in range(S):
-                c = u * S + s
+                c = np.uint64(u * S + s)  # unsigned indices: no negative-index wraparound (half the time)
                 a = 0.0
-                for j in range(start[c], start[c + 1]):
-                    a += cval[j] * v[cidx[j]]
+                for j in range(np.uint64(start[c]), np.uint64(start[c + one])):
+                    a += cval[j] * v[np.uint64(cidx[j])]
                 now[u, s] = immediate[u, s] + x0[u, s] * vsum + a
 
 
