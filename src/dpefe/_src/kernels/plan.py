@@ -177,7 +177,7 @@ def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: 
         now = G[k]
         for u in range(U):
             for s in range(S):
-                c = np.uint64(u * S + s)  # unsigned indices: no negative-index wraparound (half the time)
+                c = np.uint64(u * S + s)  # unsigned indices: numba wraps signed ones, half of these products' time
                 a = 0.0
                 for j in range(np.uint64(start[c]), np.uint64(start[c + one])):
                     a += cval[j] * v[np.uint64(cidx[j])]
