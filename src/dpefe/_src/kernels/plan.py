@@ -169,6 +169,8 @@ def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: 
         np.empty(U * S),
         np.empty(U * S),
         np.empty(U * S, dtype=np.int64),
+        np.empty(S),
+        np.empty(S),
     )
     G[horizon - 1] = immediate
     one = np.uint64(1)
@@ -195,7 +197,7 @@ def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
     beyond :data:`~dpefe._src.kernels.vexp.EXP_NEG_LIMIT` (below 3.3e-308) are 0.
     """
     U, S = later.shape
-    m, best, d, w, bits = scratch
+    m, best, d, w, bits, num, den = scratch
     for s in range(S):
         m[s] = later[0, s]
         best[s] = 0
@@ -209,15 +211,17 @@ def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
         for s in range(S):
             d[u * S + s] = gamma * (later[u, s] - m[s])
     exp_neg(d, w, bits)  # not in place: the loops vectorise only on distinct arrays
+    for s in range(S):
+        num[s] = m[s]
+        den[s] = 1.0
+    for u in range(U):  # by selects, not branches, so that the states vectorise; adding 0.0 changes no sum
+        for s in range(S):
+            wu = w[u * S + s]
+            other = u != best[s]
+            den[s] += wu if other else 0.0
+            num[s] += wu * later[u, s] if other and wu > 0.0 else 0.0
     vsum = 0.0
     for s in range(S):
-        num = m[s]
-        den = 1.0
-        for u in range(U):
-            if u != best[s]:
-                wu = w[u * S + s]
-                den += wu
-                num += wu * later[u, s] if wu > 0.0 else 0.0
-        v[s] = num / den
+        v[s] = num[s] / den[s]
         vsum += v[s]
     return vsum
