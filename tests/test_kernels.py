@@ -180,5 +180,6 @@ def test_the_vectorised_exp_is_libms_to_one_unit_in_the_last_place():
     assert np.all(np.abs(out - want) <= np.spacing(want))
     assert out[-7] == 1.0 and out[-6] == 1.0  # exp(0) exactly: a tie weighs 1
     beyond = np.array([EXP_NEG_LIMIT, 745.0, 1e6, np.inf, np.nan, -1.0])
-    exp_neg(beyond, beyond, np.empty(beyond.size, dtype=np.int64))  # in place
-    assert np.all(beyond == 0.0)
+    out = np.full(beyond.size, np.nan)
+    exp_neg(beyond, out, np.empty(beyond.size, dtype=np.int64))
+    assert np.all(out == 0.0)

@@ -31,22 +31,24 @@ _SERIES = tuple(1.0 / float(np.prod(np.arange(1, k + 1, dtype=float))) for k in 
 def exp_neg(d, out, bits):  # pragma: no cover - compiled
     """``out[i] = exp(-d[i])`` for ``0 <= d[i] < EXP_NEG_LIMIT``, else 0 (NaN included).
 
-    ``d``, ``out`` ``[n]`` float64; ``bits`` ``[n]`` int64 scratch. ``out`` may be ``d``, at about a third of the
-    speed (the loops then do not vectorise).
+    ``d``, ``out`` ``[n]`` float64, distinct arrays (``out`` holds ``k`` until the last pass); ``bits`` ``[n]``
+    int64 scratch.
     """
     n = d.size
     scale = bits.view(np.float64)
-    for i in range(n):  # k = round(-d / ln 2), as the low bits of a float
-        scale[i] = _clamped(d[i]) * _LOG2E + _SHIFTER
+    for i in range(n):  # k = round(-d / ln 2): as the low bits of a float, and as that float minus the shifter
+        t = _clamped(d[i]) * _LOG2E + _SHIFTER
+        scale[i] = t
+        out[i] = t - _SHIFTER  # exact; converting k from the integer bits does not vectorise as well
     for i in range(n):  # 2^k from the bits of k
         bits[i] = (bits[i] - _SHIFTER_BITS + 1023) << 52
     for i in range(n):
         di = d[i]
         x = _clamped(di)
-        k = float((bits[i] >> 52) - 1023)
+        k = out[i]
         r = (x - k * _LN2_HI) - k * _LN2_LO
-        p = 0.0
-        for c in _SERIES:  # Horner's rule
+        p = _SERIES[0]  # Horner's rule; 0 * r + 1/13! would be the same number a step later
+        for c in _SERIES[1:]:
             p = p * r + c
         inside = (di < EXP_NEG_LIMIT) & (di >= 0.0)
         out[i] = p * scale[i] if inside else 0.0
