@@ -166,9 +166,9 @@ def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: 
     scratch = (
         np.empty(S),
         np.empty(S, dtype=np.int64),
-        np.empty(U * S),
-        np.empty(U * S),
-        np.empty(U * S, dtype=np.int64),
+        np.empty((U - 1) * S),
+        np.empty((U - 1) * S),
+        np.empty((U - 1) * S, dtype=np.int64),
         np.empty(S),
         np.empty(S),
     )
@@ -193,8 +193,8 @@ def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
 
     Each state's expectation is its best action's value plus the weighted others,
     ``(m + sum_{u != best} w_u later[u, s]) / (1 + sum_{u != best} w_u)`` with ``w_u = exp(-gamma (later[u, s] - m))``
-    (a tie weighs exactly 1). The weights of a step are computed in one vectorised pass (:func:`exp_neg`); those
-    beyond :data:`~dpefe._src.kernels.vexp.EXP_NEG_LIMIT` (below 3.3e-308) are 0.
+    (a tie weighs exactly 1). The others' weights of a step, ``(U - 1) S`` of them, are computed in one vectorised
+    pass (:func:`exp_neg`); those beyond :data:`~dpefe._src.kernels.vexp.EXP_NEG_LIMIT` (below 3.3e-308) are 0.
     """
     U, S = later.shape
     m, best, d, w, bits, num, den = scratch
@@ -207,19 +207,22 @@ def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
             lower = x < m[s]
             m[s] = x if lower else m[s]
             best[s] = u if lower else best[s]
-    for u in range(U):
+    for k in range(U - 1):  # the k-th other action of state s is k, or k + 1 from its best on
         for s in range(S):
-            d[u * S + s] = gamma * (later[u, s] - m[s])
-    exp_neg(d, w, bits)  # not in place: the loops vectorise only on distinct arrays
+            at_k, after_k = later[k, s], later[k + 1, s]  # both loaded: a conditional load does not vectorise
+            x = after_k if k >= best[s] else at_k
+            d[k * S + s] = gamma * (x - m[s])
+    exp_neg(d, w, bits)
     for s in range(S):
         num[s] = m[s]
         den[s] = 1.0
-    for u in range(U):  # by selects, not branches, so that the states vectorise; adding 0.0 changes no sum
+    for k in range(U - 1):  # by selects, not branches, so that the states vectorise
         for s in range(S):
-            wu = w[u * S + s]
-            other = u != best[s]
-            den[s] += wu if other else 0.0
-            num[s] += wu * later[u, s] if other and wu > 0.0 else 0.0
+            at_k, after_k = later[k, s], later[k + 1, s]  # both loaded: a conditional load does not vectorise
+            x = after_k if k >= best[s] else at_k
+            wk = w[k * S + s]
+            den[s] += wk
+            num[s] += wk * x if wk > 0.0 else 0.0
     vsum = 0.0
     for s in range(S):
         v[s] = num[s] / den[s]
