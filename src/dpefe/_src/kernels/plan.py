@@ -169,6 +169,7 @@ def _recursion(immediate, x0, start, cidx, cval, horizon, gamma, G):  # pragma: 
         np.empty((U - 1) * S),
         np.empty((U - 1) * S),
         np.empty((U - 1) * S, dtype=np.int64),
+        np.empty((U - 1) * S),
         np.empty(S),
         np.empty(S),
     )
@@ -197,7 +198,7 @@ def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
     pass (:func:`exp_neg`); those beyond :data:`~dpefe._src.kernels.vexp.EXP_NEG_LIMIT` (below 3.3e-308) are 0.
     """
     U, S = later.shape
-    m, best, d, w, bits, num, den = scratch
+    m, best, d, w, bits, others, num, den = scratch
     for s in range(S):
         m[s] = later[0, s]
         best[s] = 0
@@ -211,6 +212,7 @@ def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
         for s in range(S):
             at_k, after_k = later[k, s], later[k + 1, s]  # both loaded: a conditional load does not vectorise
             x = after_k if k >= best[s] else at_k
+            others[k * S + s] = x
             d[k * S + s] = gamma * (x - m[s])
     exp_neg(d, w, bits)
     for s in range(S):
@@ -218,11 +220,9 @@ def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
         den[s] = 1.0
     for k in range(U - 1):  # by selects, not branches, so that the states vectorise
         for s in range(S):
-            at_k, after_k = later[k, s], later[k + 1, s]  # both loaded: a conditional load does not vectorise
-            x = after_k if k >= best[s] else at_k
             wk = w[k * S + s]
             den[s] += wk
-            num[s] += wk * x if wk > 0.0 else 0.0
+            num[s] += wk * others[k * S + s] if wk > 0.0 else 0.0
     vsum = 0.0
     for s in range(S):
         v[s] = num[s] / den[s]
