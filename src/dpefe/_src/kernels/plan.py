@@ -218,7 +218,7 @@ def _expected_values(later, gamma, v, scratch):  # pragma: no cover - compiled
     for s in range(S):
         num[s] = m[s]
         den[s] = 1.0
-    for k in range(U - 1):  # by selects, not branches, so that the states vectorise
+    for k in range(U - 1):  # the actions outside, the states inside: the states vectorise
         for s in range(S):
             wk = w[k * S + s]
             den[s] += wk
