@@ -11,6 +11,7 @@ import sys
 import pytest
 
 from dpefe._src import cli
+from dpefe._src.errors import ConfigError
 from dpefe._src.experiments import store as store_module
 from dpefe._src.experiments.store import STORE_NAME, ResultsStore
 
@@ -64,6 +65,23 @@ def test_a_read_only_store_gives_one_line_and_keeps_its_results(tmp_path, capsys
     assert status == 2 and len(err.splitlines()) == 1 and "readonly" in err
     monkeypatch.undo()
     assert ResultsStore(tmp_path).episodes() == before
+
+
+def test_a_store_whose_creation_fails_part_way_holds_no_part_of_its_schema(tmp_path, monkeypatch):
+    def fail(db):  # the columns added since the tables' first form, after the tables are created
+        raise sqlite3.OperationalError("disk I/O error")
+
+    monkeypatch.setattr(store_module, "_missing_columns", fail)
+    with pytest.raises(ConfigError, match="disk I/O error"):
+        ResultsStore(tmp_path)
+    assert _tables(tmp_path / STORE_NAME) == []  # all of the schema or none: a run killed there left the first form
+    monkeypatch.undo()
+    store = ResultsStore(tmp_path)
+    db = sqlite3.connect(store.path)
+    try:
+        assert store.episodes() == [] and not store_module._schema_incomplete(db)
+    finally:
+        db.close()
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")

@@ -132,14 +132,21 @@ class ResultsStore:
             raise ConfigError("out", f"cannot create the results directory {path.parent}: {exc.strerror}") from None
         self.path = path
         try:
-            db = sqlite3.connect(self.path, timeout=60.0)
+            db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
             try:
                 _refuse_foreign(db, path)  # before anything is written to someone else's file
-                db.executescript(_SCHEMA)
-                if _missing_columns(db):  # checked again under the write lock: another process may add them first
-                    db.execute("BEGIN IMMEDIATE")
-                    for table, column, kind in _missing_columns(db):
-                        db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
+                if _schema_incomplete(db):  # checked again under the write lock: another process may complete it
+                    db.execute("BEGIN IMMEDIATE")  # one transaction: a store killed here has all its schema or none
+                    try:
+                        for statement in _SCHEMA.split(";"):
+                            if statement.strip():
+                                db.execute(statement)
+                        for table, column, kind in _missing_columns(db):
+                            db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
+                    except BaseException:
+                        if db.in_transaction:
+                            db.execute("ROLLBACK")
+                        raise
                     db.execute("COMMIT")
             finally:
                 db.close()
@@ -383,6 +390,12 @@ class ResultsStore:
         query += " ORDER BY experiment, agent, seed, episode"
         with self._connect() as db:
             return db.execute(query, args).fetchall()
+
+
+def _schema_incomplete(db: sqlite3.Connection) -> bool:
+    """Whether ``db`` lacks one of the schema's tables or one of the columns added since their first form."""
+    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    return not _columns().keys() <= tables or bool(_missing_columns(db))
 
 
 def _missing_columns(db: sqlite3.Connection) -> list[tuple[str, str, str]]:
