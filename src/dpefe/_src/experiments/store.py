@@ -394,8 +394,12 @@ class ResultsStore:
 
 def _schema_incomplete(db: sqlite3.Connection) -> bool:
     """Whether ``db`` lacks one of the schema's tables or one of the columns added since their first form."""
-    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
-    return not _columns().keys() <= tables or bool(_missing_columns(db))
+    return not _columns().keys() <= _table_names(db) or bool(_missing_columns(db))
+
+
+def _table_names(db: sqlite3.Connection) -> set[str]:
+    """The names of ``db``'s tables."""
+    return {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
 
 
 def _missing_columns(db: sqlite3.Connection) -> list[tuple[str, str, str]]:
@@ -425,8 +429,7 @@ def _columns() -> dict[str, frozenset[str]]:
     db = sqlite3.connect(":memory:")
     try:
         db.executescript(_SCHEMA)
-        names = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
-        return {t: frozenset(r[1] for r in db.execute(f"PRAGMA table_info({t})")) for t in names}
+        return {t: frozenset(r[1] for r in db.execute(f"PRAGMA table_info({t})")) for t in _table_names(db)}
     finally:
         db.close()
 
@@ -434,7 +437,7 @@ def _columns() -> dict[str, frozenset[str]]:
 def _refuse_foreign(db: sqlite3.Connection, path: Path) -> None:
     """Raise ``ConfigError`` if ``db`` holds tables but is not a dpefe store (none of its tables, or one of them
     without its columns)."""
-    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    tables = _table_names(db)
     if not tables:
         return
     expected = _columns()
