@@ -105,17 +105,18 @@ def hand_reference_desirability(e=E):
     # Episode 1, t = 1: 0 -> 1, no goal: c(0) <- (1 - eta) c(0) + eta c(1) (r = 0); then + 1e-16 everywhere.
     c[0] = (1 - eta(1, e)) * c[0] + eta(1, e) * c[1]
     c += 1e-16
-    # t = 2: 1 -> 2 reaches the goal: c(goal) = e, c(1) = eta e; + 1e-16.
-    c[2] = e
-    c[1] = eta(2, e) * e
+    # t = 2: 1 -> 2 reaches the goal (r = 1): c(goal) = exp(1), c(1) = eta exp(1); + 1e-16. The published
+    # agent's exp(r), not the parameter e (which only sets eta).
+    c[2] = np.e
+    c[1] = eta(2, e) * np.e
     c += 1e-16
     # Episode 2, t = 3: 0 -> 1; t = 4: 1 -> 1; t = 5: 1 -> 2 at the goal.
     c[0] = (1 - eta(3, e)) * c[0] + eta(3, e) * c[1]
     c += 1e-16
     c[1] = (1 - eta(4, e)) * c[1] + eta(4, e) * c[1]
     c += 1e-16
-    c[2] = e
-    c[1] = eta(5, e) * e
+    c[2] = np.e
+    c[1] = eta(5, e) * np.e
     c += 1e-16
     return c
 
@@ -179,3 +180,24 @@ def test_C_cannot_be_given():
     with pytest.raises(ConfigError) as info:
         build_agent("aif-t1", paper_task("maze-11x11"), [0], C=np.full(50, 1 / 50))
     assert info.value.field == "C"  # not an option: the preference is part of the model
+
+
+@pytest.mark.parametrize("engine", ["sparse", "dense"])
+def test_a_timed_out_step_is_perceived_but_not_learned_without_learn_timeout(engine):
+    """``learn_timeout=False`` (the reference preset): the step that times out an episode adds no count to ``B``,
+    though ``c`` still learns from it; a step that terminates at the time-out is learned as any other."""
+    agents = {flag: AIFT1Agent(learner(3, 2), seeds=[0, 1], e=E, engine=engine, learn_timeout=flag)
+              for flag in (True, False)}  # fmt: skip
+    for agent in agents.values():
+        agent.reset(np.array([0, 0]))
+        agent.observe([0, 0], [1, 1], [-0.5, -0.5], [False, False], [False, False])
+        before = agent.b.copy()
+        # run 0 times out on 1 -> 2; run 1 reaches the goal on the same step (terminated wins)
+        agent.observe([1, 1], [2, 2], [-0.5, 1.0], [False, True], [True, True])
+        agent.end_episode()
+    learned, skipped = agents[True], agents[False]
+    np.testing.assert_array_equal(skipped.b[0], before[0])  # the timed-out step: no count
+    assert skipped.b[0].sum() == learned.b[0].sum() - 1.0
+    np.testing.assert_array_equal(skipped.b[1], learned.b[1])  # the terminated one: learned
+    np.testing.assert_array_equal(skipped.c, learned.c)  # c learns from both
+    np.testing.assert_array_equal(skipped.total_steps, learned.total_steps)

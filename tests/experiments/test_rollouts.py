@@ -116,6 +116,16 @@ CASES = {
         {},
     ),
     "time-outs of 60 steps": (dict(maze="maze-11x11", stochastic=True, max_steps=60), 8, {}),
+    "time-outs of 40 steps, reference preset (the timed-out step not learned)": (
+        dict(maze="maze-11x11", stochastic=True, max_steps=40),
+        8,
+        {"preset": "reference"},
+    ),
+    "DPEFE, time-outs of 40 steps, reference preset": (
+        dict(maze="maze-11x11", stochastic=True, max_steps=40),
+        8,
+        {"agent": "dpefe", "preset": "reference"},
+    ),
     "refreshed each episode, with novelty": (
         dict(maze="maze-11x11", stochastic=True),
         5,

@@ -91,6 +91,9 @@ class ActiveInferenceConfig(AgentConfig):
             under every action), as Gymnasium's terminal states are; a learned ``B`` otherwise never sees what
             follows a terminal state. Default False, Algorithm 1 as in the paper (``build_agent`` sets it for
             tasks other than the mazes).
+        learn_timeout: learn the transition of a step that times out (truncated without terminating), as of
+            any other (default True). False: the published loop's, which stops at its time-out without handing
+            the last observation to the agent, so that step is neither perceived nor learned.
     """
 
     learning_rate: float = 1.0
@@ -102,6 +105,7 @@ class ActiveInferenceConfig(AgentConfig):
     goal_doubt: int = 3
     novelty: float = 0.0
     learn_terminal: bool = False
+    learn_timeout: bool = True
 
     def __post_init__(self) -> None:
         _set(self, "learning_rate", checks.positive("learning_rate", self.learning_rate))
@@ -112,6 +116,7 @@ class ActiveInferenceConfig(AgentConfig):
         _set(self, "engine", checks.choice("engine", self.engine, Engine))
         _set(self, "goal_doubt", checks.whole_number("goal_doubt", self.goal_doubt))
         _set(self, "learn_terminal", checks.flag("learn_terminal", self.learn_terminal))
+        _set(self, "learn_timeout", checks.flag("learn_timeout", self.learn_timeout))
         _set(self, "novelty", checks.positive("novelty", self.novelty, allow_zero=True))
 
 
@@ -287,13 +292,18 @@ class ActiveInferenceAgent(Agent):
         k = rows.size
         actions = self._indices("actions", actions, k, self.num_actions)
         obs = self._indices("observations", observations, k, self.num_obs)
-        change = self.engine.observe(rows, actions, obs)
-        if change is not None:
-            self._note_change(rows, change)
-        self.t[rows] += 1
-        self.total_steps[rows] += 1
         rewards = np.asarray(rewards, dtype=float).reshape(-1)
         terminated = np.asarray(terminated, dtype=bool).reshape(-1)
+        timed_out = None
+        if not self.config.learn_timeout:
+            timed_out = np.broadcast_to(np.asarray(truncated, dtype=bool).reshape(-1), (k,)) & ~terminated
+        if timed_out is None or not timed_out.any():
+            self._perceive(rows, actions, obs)
+        else:
+            self._perceive(rows[~timed_out], actions[~timed_out], obs[~timed_out])
+            self._perceive(rows[timed_out], actions[timed_out], obs[timed_out], learn=False)
+        self.t[rows] += 1
+        self.total_steps[rows] += 1
         self._learn_preferences(rows, obs, rewards, terminated)
         if self.config.learn_terminal and terminated.any():
             self._learn_absorbing(rows[terminated], obs[terminated])
@@ -302,7 +312,12 @@ class ActiveInferenceAgent(Agent):
         """``learn_terminal``: the terminal state of ``rows`` stays put under every action, learned as one count
         each (the belief, at the terminal observation, is updated as after a step that stays)."""
         for u in range(self.num_actions):
-            change = self.engine.observe(rows, np.full(rows.size, u, dtype=np.intp), obs)
+            self._perceive(rows, np.full(rows.size, u, dtype=np.intp), obs)
+
+    def _perceive(self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray, *, learn: bool = True) -> None:
+        """The engine's perception (and ``learn``: learning) of one step of ``rows``; their drift."""
+        if rows.size:
+            change = self.engine.observe(rows, actions, obs, learn=learn)
             if change is not None:
                 self._note_change(rows, change)
 

@@ -109,9 +109,11 @@ class AIFT1Agent(ActiveInferenceAgent):
 
         ``A = I``; flat ``B`` counts (``1/S`` each) learned with rate ``1e10`` (in effect maximum likelihood) and
         refreshed every step; ``alpha = 1024`` for the first 100 steps of an episode, then 1; ``r = 1`` on reaching
-        the goal and 0 otherwise; ``eta`` counts every step of the run; on reaching the goal ``c(goal) = e`` and
-        ``c(o_t) = eta e``; ``1e-16`` is added to ``c`` after every update; ``C = c / sum(c)``; ``c`` starts at
-        ``1/S``. The published runs used ``e`` = 12000 (11x11), 20000-40000 (21x21), 80000 (31x31) and 40000
+        the goal and 0 otherwise; ``eta`` counts every step of the run; on reaching the goal ``c(goal) = exp(1)``
+        (``exp(r)`` with ``r = 1``; not the parameter ``e``) and ``c(o_t) = eta exp(1)``; ``1e-16`` is added to
+        ``c`` after every update; ``C = c / sum(c)``; ``c`` starts at ``1/S``; the step that times out an episode
+        updates ``c`` but not ``B`` (``learn_timeout=False``: the published loop ends there without the agent's
+        last step). The published runs used ``e`` = 12000 (11x11), 20000-40000 (21x21), 80000 (31x31) and 40000
         (31x31 with goal change).
 
         The belief tolerance is 1e-16, the log floor: with a learning rate of 1e10 a belief entry ``q`` teaches
@@ -131,6 +133,7 @@ class AIFT1Agent(ActiveInferenceAgent):
             reference_rule=True,
             e=e,
             belief_tolerance=1e-16,
+            learn_timeout=False,
         )
         settings.update(options)
         return cls(model, seeds=seeds, **settings)
@@ -182,11 +185,12 @@ class AIFT1Agent(ActiveInferenceAgent):
         prev, c, e = self._last_obs[rows], self.c, self.config.e
         eta = z_learning_rate(e, self.total_steps[rows])
         if self.config.reference_rule:
-            goal = rewards > 0
-            update_desirability(c, prev, obs, goal.astype(float), eta, rows)
-            hit = np.flatnonzero(goal)
-            c[rows[hit], obs[hit]] = e
-            c[rows[hit], prev[hit]] = eta[hit] * e
+            r = (rewards > 0).astype(float)  # the published reward: 1 at the goal, 0 elsewhere
+            update_desirability(c, prev, obs, r, eta, rows)
+            hit = np.flatnonzero(r)
+            exp_r = np.exp(r[hit])  # exp(1), the goal's known desirability
+            c[rows[hit], obs[hit]] = exp_r
+            c[rows[hit], prev[hit]] = eta[hit] * exp_r
             c[rows] += 1e-16
         else:
             ended = np.flatnonzero(terminated)

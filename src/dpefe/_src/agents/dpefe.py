@@ -143,7 +143,9 @@ class DPEFEAgent(ActiveInferenceAgent):
         ``C = softmax(100 * onehot(goal))``, known from the start (the prior is held as a column table, each column's
         least count as its background, so the sparse engine steps it in ``O(S)``: 7.5 times the dense engine's
         rate on the 31x31 maze, with the same rows); ``gamma = 1``; ``alpha = 1024``; one plan per
-        episode of 79 decisions (the published ``N = 80`` counts time points), then uniformly random actions.
+        episode of 79 decisions (the published ``N = 80`` counts time points), then uniformly random actions; the
+        step that times out an episode is not learned (``learn_timeout=False``: the published loop ends there
+        without handing the agent its last observation).
         """
         S = checks.whole_number("num_states", num_states, low=1)
         U = checks.whole_number("num_actions", num_actions, low=1)
@@ -166,6 +168,7 @@ class DPEFEAgent(ActiveInferenceAgent):
             horizon=79,
             replan=Replan.EPISODE,
             beyond_horizon=BeyondHorizon.RANDOM,
+            learn_timeout=False,
         )
         settings.update(options)
         return cls(model, seeds=seeds, **settings)

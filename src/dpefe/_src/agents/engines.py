@@ -130,13 +130,15 @@ class SparseEngine:
     def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
         self._k.reset(rows, obs, np.ascontiguousarray(prior), self.a_kind, self.a_rows, self.tol, self.belief)
 
-    def observe(self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray) -> np.ndarray | None:
-        """Perceive and learn; the largest change of each row's means (None when they did not move).
+    def observe(
+        self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray, *, learn: bool = True
+    ) -> np.ndarray | None:
+        """Perceive and (``learn``) learn; the largest change of each row's means (None when they did not move).
 
         The rows are stepped in parallel chunks; a chunk stops at a run whose count update needs more slots per
         column than the table has, and those runs are stepped again once the table has grown.
         """
-        learn = self.counts is not None
+        learn = learn and self.counts is not None
         counts = self.counts if learn else self.model
         change = np.zeros(rows.size)
         todo = np.arange(rows.size)
@@ -279,15 +281,19 @@ class DenseEngine:
         self._refresh_likelihood(rows, qs, change)
         return change
 
-    def observe(self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray) -> np.ndarray | None:
+    def observe(
+        self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray, *, learn: bool = True
+    ) -> np.ndarray | None:
         qs_prev = self.qs[rows]
         prior = predict_states(self.B, qs_prev, actions, models=rows, tol=self.tol)
         qs = truncate(infer_states(prior, self.A, obs, models=rows if self.A.ndim == 3 else None), self.tol)
+        self.qs[rows] = qs
+        if not learn:
+            return None
         if self.b is not None:
             add_transition_counts(self.b, rows, qs_prev, qs, actions, lr=self.lr, tol=self.tol)
         if self.a is not None:
             add_likelihood_counts(self.a, rows, obs, qs, lr=self.lr)
-        self.qs[rows] = qs
         if self.refresh_each_step and (self.a is not None or self.b is not None):
             return self._refresh_columns(rows, qs_prev, qs, actions)
         return None

@@ -106,7 +106,7 @@ class AIFGridRollout(GridRollout):
             -1.0 if cfg.initial_alpha is None else float(cfg.initial_alpha), int(cfg.initial_alpha_steps),
             learn and engine.refresh_each_step, float(cfg.replan_tolerance),
             cfg.preference_map is PreferenceMap.NORMALISE, bool(cfg.reference_rule), float(cfg.e),
-            float(np.exp(np.array([1.0]))[0]), float(lik.h.sum()),
+            float(np.exp(np.array([1.0]))[0]), float(lik.h.sum()), bool(cfg.learn_timeout),
         )  # fmt: skip
         self._likelihood = (engine.a_rows, lik.csc, lik.h)
         self._log_E = np.ascontiguousarray(agent.log_E, dtype=float)
@@ -168,7 +168,7 @@ class DPEFEGridRollout(GridRollout):
         self._constants = (float(-np.log(agent.num_obs)), float(np.log(np.maximum(np.array([0.0]), LOG_FLOOR))[0]))
         self._settings = (
             learn, engine.lr, engine.a_kind, engine.tol, float(cfg.alpha), learn and engine.refresh_each_step,
-            float(cfg.replan_tolerance), replan, cfg.beyond_horizon is BeyondHorizon.RANDOM,
+            float(cfg.replan_tolerance), replan, cfg.beyond_horizon is BeyondHorizon.RANDOM, bool(cfg.learn_timeout),
         )  # fmt: skip
         self._log_E = np.ascontiguousarray(agent.log_E, dtype=float)
         self._deciding = np.zeros(agent.num_runs, dtype=bool)

@@ -55,8 +55,9 @@ def advance_aif_grid(rows, budget, threads, belief, model, counts, runs, setting
             ``model`` when ``B`` is known).
         runs: ``(t, total_steps, drift, version, c, last_obs, last_reward)``, the agent's per-run arrays.
         settings: ``(learn, lr, a_kind, tol, lik_kind, ambiguity, novelty, alpha, initial_alpha,
-            initial_alpha_steps, note_change, replan_tolerance, log_of_c, reference_rule, e, exp_one, sum_h)``;
-            ``initial_alpha < 0`` for none, ``exp_one = exp(1)`` as numpy computes it.
+            initial_alpha_steps, note_change, replan_tolerance, log_of_c, reference_rule, e, exp_one, sum_h,
+            learn_timeout)``; ``initial_alpha < 0`` for none, ``exp_one = exp(1)`` as numpy computes it;
+            ``learn_timeout`` False: a step that times out is not learned (the published loop).
         log_E: ``[U]``; a_rows, lik_csc, lik_h: the likelihood as the engine holds it.
         agent_stream, env_stream: ``(buffer [N, block], next [N])`` of the agent's and the copies' uniforms.
         env: ``(position, observation, goal, terminated, truncated, elapsed)`` of the copies; tables:
@@ -102,7 +103,7 @@ def _advance_one(n, budget, arrays, settings, agent_stream, env, tables, world, 
     belief, model, counts, runs, log_E, a_rows, lik_csc, lik_h = arrays
     t, total_steps, drift, version, c, last_obs, last_reward = runs
     (learn, lr, a_kind, tol, lik_kind, ambiguity, novelty, alpha, initial_alpha, initial_alpha_steps, note_change,
-     replan_tolerance, log_of_c, reference_rule, e, exp_one, sum_h) = settings  # fmt: skip
+     replan_tolerance, log_of_c, reference_rule, e, exp_one, sum_h, learn_timeout) = settings  # fmt: skip
     a_buf, a_next = agent_stream
     e_buf, e_next = env_stream
     truncated = env[4]
@@ -125,8 +126,9 @@ def _advance_one(n, budget, arrays, settings, agent_stream, env, tables, world, 
         o, r, end = _grid_step(n, u, env, tables, world, env_stream)
         rewards[n] = r
         # perceive and learn (SparseEngine.observe, ActiveInferenceAgent.observe)
-        width = _perceive(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, obs_scratch, note_change,
-                          replan_tolerance, drift, version, t, total_steps)  # fmt: skip
+        learning = learn and (learn_timeout or end or not truncated[n])
+        width = _perceive(n, u, o, belief, model, learning, counts, lr, a_kind, a_rows, tol, obs_scratch,
+                          note_change, replan_tolerance, drift, version, t, total_steps)  # fmt: skip
         if width > 0:
             return GROW, k, width
         _learn_desirability(n, o, r, end, c, last_obs, last_reward, total_steps, e, reference_rule, exp_one,
@@ -237,9 +239,9 @@ def _learn_desirability(n, o, r, end, c, last_obs, last_reward, total_steps, e, 
     if reference_rule:
         hit = r > 0.0
         c[n, prev] = (1 - eta) * c[n, prev] + eta * (exp_one if hit else 1.0) * c[n, o]
-        if hit:
-            c[n, o] = e
-            c[n, prev] = eta * e
+        if hit:  # the goal's known desirability exp(r), r = 1
+            c[n, o] = exp_one
+            c[n, prev] = eta * exp_one
         for m in range(c.shape[1]):
             c[n, m] += 1e-16
     else:
@@ -279,8 +281,9 @@ def advance_dpefe_grid(rows, budget, threads, belief, model, counts, runs, plans
         plans: ``(G [N, T, U, S], plan_version, clock, episode_start, deciding)``; ``deciding`` marks the runs
             stopped with ``PLAN`` (rollout-owned).
         settings: ``(learn, lr, a_kind, tol, alpha, note_change, replan_tolerance, replan, random_beyond,
-            learns_goal, goal_doubt, uniform_log_c, log_floor)``: ``replan`` one of RECEDING, MODEL_CHANGE,
-            EPISODE; ``uniform_log_c = -log O`` and ``log_floor = log(1e-16)`` as numpy computes them.
+            learn_timeout, learns_goal, goal_doubt, uniform_log_c, log_floor)``: ``replan`` one of RECEDING,
+            MODEL_CHANGE, EPISODE; ``uniform_log_c = -log O`` and ``log_floor = log(1e-16)`` as numpy computes
+            them; ``learn_timeout`` as :func:`advance_aif_grid` takes it.
     """
     chunks = max(1, min(rows.size, threads))
     S = belief[0].shape[1]
@@ -308,8 +311,8 @@ def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, 
     """Advance DPEFE run ``n``: ``(status, steps taken, slots needed)``."""
     t, total_steps, drift, version, log_C, learned_goal, doubt = runs
     G, clock = plans[0], plans[2]
-    (learn, lr, a_kind, tol, alpha, note_change, replan_tolerance, replan, random_beyond, learns_goal, goal_doubt,
-     uniform_log_c, log_floor) = settings  # fmt: skip
+    (learn, lr, a_kind, tol, alpha, note_change, replan_tolerance, replan, random_beyond, learn_timeout, learns_goal,
+     goal_doubt, uniform_log_c, log_floor) = settings  # fmt: skip
     a_buf, a_next = agent_stream
     truncated = env[4]
     steps, score, actions, rewards = tally
@@ -333,8 +336,9 @@ def _advance_dpefe_one(n, budget, belief, model, counts, runs, plans, settings, 
         clock[n] += 1
         o, r, end = _grid_step(n, u, env, tables, world, env_stream)
         rewards[n] = r
-        width = _perceive(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, obs_scratch, note_change,
-                          replan_tolerance, drift, version, t, total_steps)  # fmt: skip
+        learning = learn and (learn_timeout or end or not truncated[n])
+        width = _perceive(n, u, o, belief, model, learning, counts, lr, a_kind, a_rows, tol, obs_scratch,
+                          note_change, replan_tolerance, drift, version, t, total_steps)  # fmt: skip
         if width > 0:
             return GROW, k, width
         if learns_goal:
