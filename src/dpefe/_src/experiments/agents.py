@@ -32,7 +32,10 @@ from ..model import GenerativeModel
 from ..seeds import RunSeeds, SeedLike
 from .tasks import Task
 
-__all__ = ["build_agent", "Preset", "ModelKind", "REFERENCE_E", "PLANNING_AGENTS", "paper_prior", "FLAT_PRIOR"]
+__all__ = [
+    "build_agent", "Preset", "ModelKind", "REFERENCE_E", "PLANNING_AGENTS", "paper_prior", "FLAT_PRIOR",
+    "reference_learns_timeout",
+]  # fmt: skip
 
 
 class ModelKind(Choice):
@@ -56,6 +59,20 @@ FLAT_PRIOR = 1e-8
 #: The published runs' Z-learning parameter ``e`` of AIF (T = 1), by maze (21x21 used 20000-40000).
 REFERENCE_E = {"maze-11x11": 12000.0, "maze-21x21": 30000.0, "maze-31x31": 80000.0}
 _REFERENCE_E_GOAL_CHANGE = {"maze-21x21": 40000.0, "maze-31x31": 40000.0}
+
+
+def reference_learns_timeout(agent: str, task: GridTask) -> bool:
+    """Whether the published script of ``agent`` on ``task`` hands a timed-out episode's last step to the agent.
+
+    The published environment truncates on step ``limit + 1`` and every script loops a fixed number of steps, so
+    the last step of a time-out is learned only where the loop runs past the limit: DPEFE on the 11x11 mazes
+    (15,000 steps against 10,000) and both agents on the 21x21 goal-change maze (whose environment, made anew at
+    each goal change, falls back to a limit of 10,000). Elsewhere the loop stops at the limit (docs/agents.md).
+    """
+    maze = task.maze.name
+    if task.goal_change_every:
+        return maze == "maze-21x21"
+    return agent == DPEFEAgent.name and maze == "maze-11x11"
 
 #: Agents that plan over a horizon (``horizon=``, ``dpefe run --horizon``).
 PLANNING_AGENTS = tuple(cls.name for cls in (DPEFEAgent, CAIFAgent, SIAgent, SIDPEFEAgent))
@@ -118,6 +135,8 @@ def _reference(cls: type[Agent], task: GridTask, runs: list[RunSeeds], options: 
     agent_seeds = [r.agent for r in runs]
     if "epsilon" in options:
         raise ConfigError("epsilon", "the reference preset fixes the prior; use --preset paper to set epsilon")
+    if cls in (DPEFEAgent, AIFT1Agent):
+        options.setdefault("learn_timeout", reference_learns_timeout(cls.name, task))
     if cls is DPEFEAgent:
         return DPEFEAgent.reference(
             S, U, seeds=agent_seeds, goal=task.goal, prior_seeds=[r.prior for r in runs], **options
