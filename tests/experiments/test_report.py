@@ -47,35 +47,31 @@ def test_the_cost_table_adds_up_the_runs_steps_and_seconds(store):
     row = next(line for line in lines if line.startswith("| moving | aif-t1 |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     steps, seconds = sum(r["steps"] for r in runs), sum(r["seconds"] for r in runs)
-    assert cells[2:] == ["3", f"{steps:,}", f"{seconds:,.0f}", f"{steps / seconds:,.0f}"]
+    shown = f"{seconds:,.0f}" if seconds >= 100 else f"{seconds:.3g}"  # never "0" for a fraction of a second
+    assert cells[2:] == ["3", f"{steps:,}", shown, f"{steps / seconds:,.0f}"] and float(shown) > 0
     everything = store.runs()
     assert lines[-1].startswith(f"| all | | {len(everything)} | {sum(r['steps'] for r in everything):,} |")
 
 
-def test_every_claim_is_judged_with_its_rule_and_numbers(store):
-    claims = judge_claims(store)
-    assert len(claims) == 4
-    par, ahead, aif, slowest = claims
-    fixed = {s.agent: s for s in summarise(store, "fixed")}
-    d, q = fixed["dpefe"].score[:, 2:].mean(axis=1), fixed["dyna-q"].score[:, 2:].mean(axis=1)
-    se = np.hypot(d.std(ddof=1), q.std(ddof=1)) / np.sqrt(3)
-    assert par.held == bool(d.mean() >= q.mean() - 2 * se) and "fixed:" in par.evidence
-    assert ahead.held is not None and "moving:" in ahead.evidence and "fixed" not in ahead.evidence
-    assert aif.held is not None and slowest.held is not None and "episodes 11-12" in slowest.evidence
+def test_claims_are_judged_only_on_the_paper_experiments(store):
+    # "fixed" and "moving" are not experiments of the paper: no claim is measured on them
+    assert [c.held for c in judge_claims(store)] == [None] * 4
+    assert [c.held for c in judge_claims(store, extension=True)] == [None] * 4
 
 
-def test_the_report_holds_claims_table_figures_and_settings(store, tmp_path):
+def test_the_report_holds_table_costs_figures_and_settings(store, tmp_path):
     figure = tmp_path / "figures" / "fixed-performance.png"
     figure.parent.mkdir()
     figure.write_bytes(b"png")
     path = write_report(store, tmp_path / "report.md", {"fixed": [figure]}, title="Small")
     text = path.read_text()
     assert text.startswith("# Small")
-    assert "## The paper's claims on these numbers" in text and text.count("Rule:") == 4
+    assert "## The paper's claims" not in text and "## Ours against the published" not in text  # not the paper's
     assert "## Computation" in text and cost_table(store) in text
     assert "![fixed-performance](figures/fixed-performance.png)" in text
     assert "goal moves every 10 episodes (told)" in text and "dpefe: paper preset, horizon=30; moved goal told" in text
     assert "q-learning: paper preset, preset defaults; moved goal discovered" in text
+    assert "## Unfinished runs" not in text  # every run finished
 
 
 def test_export_writes_every_episode_and_the_summary(store, tmp_path):

@@ -85,9 +85,11 @@ def build_parser() -> argparse.ArgumentParser:
         "report",
         help="draw the figures and write report.md from a store",
         description="Draw every figure the store DIR/results.sqlite supports into DIR/figures (PNG and SVG) and "
-        "write DIR/report.md: the scores, the paper's claims on them and the settings.",
+        "write DIR/report.md: the paper's claims on its scores (beside the published code's and those of any "
+        "--beside store), our scores against the published, the costs and the settings.",
     )
     report.add_argument("store", metavar="DIR", help="the directory holding results.sqlite")
+    _add_beside(report)
     report.set_defaults(handler=_report)
     bench = commands.add_parser(
         "bench",
@@ -175,8 +177,15 @@ def _add_reproduce(commands) -> None:
                            help="the paper's agents with this package's defaults, or the published code's")  # fmt: skip
     reproduce.add_argument("--out", default=None, metavar="DIR",
                            help="output directory (default: reproduction, or reproduction-quick)")  # fmt: skip
+    _add_beside(reproduce)
     _add_backend(reproduce)
     reproduce.set_defaults(handler=_reproduce)
+
+
+def _add_beside(parser) -> None:  # noqa: ANN001
+    parser.add_argument("--beside", action="append", default=[], metavar="DIR",
+                        help="another store (e.g. the other preset's reproduction) whose claims the report sets "
+                        "beside this one's; may be given more than once")  # fmt: skip
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -326,6 +335,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     from .experiments.reproduction import reproduce
 
     out = Path(args.out or ("reproduction-quick" if args.quick else "reproduction"))
+    beside = [_existing_store(d) for d in args.beside]
     bar = _Bar(args.quiet)
     start = time.perf_counter()
 
@@ -342,6 +352,7 @@ def _reproduce(args: argparse.Namespace) -> int:
             address=args.address,
             progress=bar.progress(),
             on_experiment=on_experiment,
+            beside=beside,
         )
     finally:
         bar.close()
@@ -355,8 +366,13 @@ def _print_claims(report: Path) -> None:
     from .experiments.store import ResultsStore
 
     verdict = {True: "held", False: "not held", None: "not measured"}
-    for claim in judge_claims(ResultsStore(report.parent)):
-        print(f"  {verdict[claim.held]:>12}: {claim.text}")
+    store = ResultsStore(report.parent)
+    for extension, heading in ((False, "the paper's claims"), (True, "the same claims on the 31x31 maze")):
+        claims = judge_claims(store, extension=extension)
+        if any(c.held is not None for c in claims):
+            print(f"{heading}:")
+            for claim in claims:
+                print(f"  {verdict[claim.held]:>12}: {claim.text}")
 
 
 def _export(args: argparse.Namespace) -> int:
@@ -372,8 +388,9 @@ def _report(args: argparse.Namespace) -> int:
     from .experiments.reproduction import draw_figures
 
     store = _existing_store(args.store)
+    beside = [_existing_store(d) for d in args.beside]
     figures = draw_figures(store, Path(args.store) / "figures")
-    path = write_report(store, Path(args.store) / "report.md", figures, title=f"Results in {args.store}")
+    path = write_report(store, Path(args.store) / "report.md", figures, title=f"Results in {args.store}", beside=beside)
     _print_claims(path)
     print(f"report in {path}")
     return 0

@@ -74,6 +74,7 @@ def reference_learns_timeout(agent: str, task: GridTask) -> bool:
         return maze == "maze-21x21"
     return agent == DPEFEAgent.name and maze == "maze-11x11"
 
+
 #: Agents that plan over a horizon (``horizon=``, ``dpefe run --horizon``).
 PLANNING_AGENTS = tuple(cls.name for cls in (DPEFEAgent, CAIFAgent, SIAgent, SIDPEFEAgent))
 

@@ -156,15 +156,33 @@ def _performance_data(summaries: Iterable[AgentSummary]) -> dict[str, tuple[np.n
     return {s.agent: (np.arange(1, s.score.shape[1] + 1), s.mean_score, s.se_score) for s in summaries}
 
 
+def published_curves(experiment: str) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per agent of the paper experiment ``experiment``: the published code's ``(episode, mean, se)`` per episode,
+    ``se = std / sqrt(runs)`` (:mod:`dpefe._src.experiments.published`); empty for any other experiment."""
+    from .published import published_scores
+
+    return {
+        agent: (np.arange(1, p.episodes + 1), p.mean, p.std / np.sqrt(p.runs))
+        for agent, p in published_scores().get(experiment, {}).items()
+    }
+
+
 def _draw_performance(store: ResultsStore, experiment: str) -> Figure:
     summaries = summarise(store, experiment)
     data = _performance_data(summaries)
     fig = _new_figure(7.5, 4.2)
     ax = fig.add_subplot()
+    published = published_curves(experiment)
     for label, colour in colours(data).items():
         x, mean, se = data[label]
         ax.fill_between(x, mean - se, mean + se, color=colour, alpha=0.2, linewidth=0)
         ax.plot(x, mean, color=colour, linewidth=1.6, label=display_name(label), gid=label)
+        if label in published:
+            px, pmean, pse = published[label]
+            ax.fill_between(px, pmean - pse, pmean + pse, color=colour, alpha=0.08, linewidth=0)
+            ax.plot(px, pmean, color=colour, linewidth=1.1, linestyle="--", gid=f"published:{label}")
+    if published.keys() & data.keys():
+        ax.plot([], [], color="0.3", linewidth=1.1, linestyle="--", label="published code\n(saved scores)")
     n = max((len(x) for x, _, _ in data.values()), default=0)
     every = (store.experiment_config(experiment) or {}).get("goal_change_every")
     if every:
@@ -191,8 +209,9 @@ def _integer_episodes(ax: Axes, n: int) -> None:
 def performance_figure(store: ResultsStore, experiment: str, out_dir: str | Path) -> list[Path]:
     """The performance curves of ``experiment``: for each agent label, the mean total score per episode over
     seeds against the episode (from 1), with a band of ± one standard error; faint dotted lines where the goal
-    moves (every ``goal_change_every`` episodes of the experiment's config). From the tables ``experiments``,
-    ``agents`` and ``episodes``; written as ``<experiment>-performance`` ("/" as "_")."""
+    moves (every ``goal_change_every`` episodes of the experiment's config); for a paper experiment, the published
+    code's mean per episode, dashed in the agent's colour, with its band (:func:`published_curves`). From the tables
+    ``experiments``, ``agents`` and ``episodes``; written as ``<experiment>-performance`` ("/" as "_")."""
     with _style():
         return _save(_draw_performance(store, experiment), out_dir, _stem(experiment) + "-performance")
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from .agents import Preset
@@ -56,12 +56,14 @@ def reproduce(
     address: str | None = None,
     progress: Progress | None = None,
     on_experiment: Callable[[Experiment, Outcome, int], None] | None = None,
+    beside: Sequence[ResultsStore] = (),
 ) -> Path:
     """Run every experiment not yet finished in ``out/results.sqlite``, measure the planners' complexity, draw
     the figures into ``out/figures`` and write ``out/report.md``; return the report's path.
 
     Args:
         on_experiment: called before each experiment runs with it, the runs already stored and the runs to make.
+        beside: other stores (the other preset's reproduction) whose claims the report sets beside this one's.
     """
     from .complexity import measure_complexity
     from .report import write_report
@@ -82,4 +84,4 @@ def reproduce(
     figures = draw_figures(store, out / "figures")
     kind = "quick reproduction" if quick else "reproduction"
     title = f"On efficient computation in active inference: {kind}, {Preset(preset).value} preset"
-    return write_report(store, out / "report.md", figures, title=title)
+    return write_report(store, out / "report.md", figures, title=title, beside=beside)

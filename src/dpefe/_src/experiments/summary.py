@@ -26,12 +26,12 @@ class AgentSummary:
     reached: np.ndarray
 
     @property
-    def mean_score(self) -> np.ndarray:
-        return np.nanmean(self.score, axis=0)
+    def episodes(self) -> int:
+        return int(self.score.shape[1])
 
     @property
-    def std_score(self) -> np.ndarray:
-        return np.nanstd(self.score, axis=0)
+    def mean_score(self) -> np.ndarray:
+        return np.nanmean(self.score, axis=0)
 
     @property
     def se_score(self) -> np.ndarray:
