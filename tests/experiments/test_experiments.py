@@ -12,7 +12,7 @@ from dpefe._src.experiments.orchestration import run_experiment
 from dpefe._src.experiments.runner import run_batch
 from dpefe._src.experiments.store import ResultsStore
 from dpefe._src.seeds import RunSeeds
-from dpefe._src.version import __version__
+from dpefe._src.version import BEHAVIOUR, __version__
 
 
 @pytest.mark.parametrize("preset", ["paper", "reference"])
@@ -128,7 +128,8 @@ def test_the_runs_table_records_config_version_status_and_timings(tmp_path):
     assert [r["seed"] for r in runs] == [0, 1]
     for r in runs:
         assert r["status"] == "finished" and r["version"] == __version__ and r["episodes"] == 3
-        assert r["config"] == {"agent": "q-learning", "preset": "paper", "options": {}, "goal": "discovered"}
+        expected = {"agent": "q-learning", "preset": "paper", "options": {}, "goal": "discovered"}
+        assert r["config"] == {**expected, "behaviour": BEHAVIOUR}
         steps = sum(e[4] for e in store.episodes("e", "q-learning") if e[2] == r["seed"])
         assert r["steps"] == steps and r["seconds"] > 0 and r["started"] <= r["finished"]
 

@@ -80,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("store", metavar="DIR", help="the directory holding results.sqlite")
     export.add_argument("--csv", required=True, metavar="FILE", help="the episodes' CSV file")
     export.add_argument("--experiment", default=None, metavar="NAME", help="only this experiment")
+    export.add_argument("--force", action="store_true", help="replace a SQLite file at --csv (never the store)")
     export.set_defaults(handler=_export)
     report = commands.add_parser(
         "report",
@@ -378,7 +379,7 @@ def _print_claims(report: Path) -> None:
 def _export(args: argparse.Namespace) -> int:
     from .experiments.export import export_csv
 
-    episodes, summary = export_csv(_existing_store(args.store), args.csv, experiment=args.experiment)
+    episodes, summary = export_csv(_existing_store(args.store), args.csv, experiment=args.experiment, force=args.force)
     print(f"wrote {episodes} and {summary}")
     return 0
 

@@ -38,6 +38,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import checks
+from ..digest import content_digest
 from ..errors import ConfigError, InputError
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from .vector import CopiesVectorEnv
@@ -192,7 +193,10 @@ class GymTask:
         return CopiesVectorEnv(copies, n, self.num_states, self.num_actions, self.max_steps)
 
     def describe(self) -> dict[str, Any]:
-        """The task's settings, as stored with an experiment."""
+        """The task's settings, as stored with an experiment: the id and options given to ``gymnasium.make``, its
+        version, and a digest of the dynamics read from ``P`` (``content``)."""
+        import gymnasium
+
         table = self.table
         return {
             "env": "gym:" + self.env_id,
@@ -203,6 +207,8 @@ class GymTask:
             "precision": self.precision,
             "goals": None if table is None else np.flatnonzero(table.goals).tolist(),
             "failures": None if table is None else np.flatnonzero(table.failures).tolist(),
+            "gymnasium": gymnasium.__version__,
+            "content": None if table is None else content_digest(table.slices, table.terminal, table.goals),
         }
 
 

@@ -20,6 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import checks
+from ..digest import content_digest
 from ..errors import ConfigError, InputError, ModelError
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import UniformStreams, sample_categorical
@@ -122,7 +123,8 @@ class TabularTask:
         return TabularVectorEnv(self, num_envs)
 
     def describe(self) -> dict[str, Any]:
-        """The task's settings, as stored with an experiment."""
+        """The task's settings, as stored with an experiment, with a digest of its arrays (``content``): two
+        tasks of one name with other numbers are told apart."""
         return {
             "env": self.name,
             "states": self.num_states,
@@ -131,6 +133,7 @@ class TabularTask:
             "goals": np.flatnonzero(self.goals).tolist(),
             "terminal": np.flatnonzero(self.terminal).tolist(),
             "max_steps": self.max_steps,
+            "content": content_digest(self.model, self.rewards, self.terminal, self.goals),
         }
 
 

@@ -6,7 +6,7 @@ Agents with a generative model get the task's true model (``model="true"``) or i
 Presets (:class:`Preset`):
 
 - ``"paper"`` (default): the paper's agents with this package's defaults. DPEFE and AIF (T = 1) learn ``B`` from a
-  flat Dirichlet prior (``epsilon`` = 1e-8 per entry, stored sparse); in the stochastic paper variant they know the
+  flat Dirichlet prior (``prior_count`` = 1e-8 per entry, stored sparse); in the stochastic paper variant they know the
   true likelihood ``A`` (the paper gives its agents no prior about ``B``, ``C`` and ``D`` only); elsewhere
   ``A = I``. DPEFE learns ``C`` on first reaching the goal.
 - ``"reference"``: the published code's agents, e.g. DPEFE told the goal from the start, one plan per episode,
@@ -100,8 +100,9 @@ def build_agent(
         seeds: the runs' seeds (see the module docstring).
         preset: ``"paper"`` or ``"reference"`` (the mazes only).
         model: ``"true"`` or ``"learned"`` (None: the task's ``default_model``).
-        options: the agent's settings (e.g. ``horizon=40``), replacing the preset's; active-inference agents also
-            take ``epsilon``, the flat prior count of a learned ``B``.
+        options: the agent's settings (e.g. ``horizon=40``, or ``epsilon=0.2``, the exploration rate of Q-learning
+            and Dyna-Q), replacing the preset's; active-inference agents also take ``prior_count``, the flat
+            Dirichlet count of each entry of a learned ``B``.
 
     Raises:
         ConfigError: for an unknown agent or preset, or an option the agent does not take.
@@ -113,16 +114,20 @@ def build_agent(
     runs = [RunSeeds(s) for s in checks.seed_list(seeds)]
     agent_seeds = [r.agent for r in runs]
     options = {k: v for k, v in options.items() if v is not None}
-    if "epsilon" in options and not issubclass(cls, ActiveInferenceAgent):
-        raise ConfigError("epsilon", f"not an option of {cls.__name__} (it has no generative model)")
+    model_based = issubclass(cls, ActiveInferenceAgent)
+    if "epsilon" in options and model_based:
+        raise ConfigError("epsilon", "renamed prior_count: the flat Dirichlet count of each entry of a learned B "
+                          "(epsilon is the exploration rate of q-learning and dyna-q)")  # fmt: skip
+    if "prior_count" in options and not model_based:
+        raise ConfigError("prior_count", f"not an option of {cls.__name__} (it has no generative model)")
     kind = checks.choice("model", model or task.default_model, ModelKind)
     if preset is Preset.REFERENCE:
         if not isinstance(task, GridTask) or kind is ModelKind.TRUE:
             raise ConfigError("preset", "the reference preset is the published code's agents on the mazes")
         return _reference(cls, task, runs, options)
     if issubclass(cls, ActiveInferenceAgent):
-        epsilon = options.pop("epsilon", FLAT_PRIOR)
-        prior = task.true_model() if kind is ModelKind.TRUE else task.learned_model(epsilon)
+        count = options.pop("prior_count", FLAT_PRIOR)
+        prior = task.true_model() if kind is ModelKind.TRUE else task.learned_model(count)
         if cls is AIFT1Agent and prior.log_C is not None:  # it learns its preference from the rewards (eq. 36)
             prior = dataclasses.replace(prior, log_C=None)
         if not isinstance(task, GridTask):  # a learned B learns the task's terminal states as absorbing
@@ -134,8 +139,8 @@ def build_agent(
 def _reference(cls: type[Agent], task: GridTask, runs: list[RunSeeds], options: dict) -> Agent:
     S, U = task.num_states, task.num_actions
     agent_seeds = [r.agent for r in runs]
-    if "epsilon" in options:
-        raise ConfigError("epsilon", "the reference preset fixes the prior; use --preset paper to set epsilon")
+    if "prior_count" in options:
+        raise ConfigError("prior_count", "the reference preset fixes the prior; use --preset paper to set it")
     if cls in (DPEFEAgent, AIFT1Agent):
         options.setdefault("learn_timeout", reference_learns_timeout(cls.name, task))
     if cls is DPEFEAgent:

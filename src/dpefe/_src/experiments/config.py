@@ -304,15 +304,20 @@ class Experiment:
         config = {**task.describe(), "goal_change": self.goal_change.value, "episodes": self.episodes}
         if self.model_kind.value != task.default_model or not is_maze(self.env):
             config["model"] = self.model_kind.value
+        if not is_maze(self.env):  # the task's describe() holds a digest of its numbers; the options name them
+            config.setdefault("options", json.loads(json.dumps(dict(self.env_options), sort_keys=True)))
         return config
 
     def unit_config(self, unit: Unit) -> dict[str, Any]:
         """A unit's resolved settings, as stored with each of its runs."""
+        from ..version import BEHAVIOUR
+
         return {
             "agent": unit.agent,
             "preset": self.preset.value,
             "options": json.loads(json.dumps(dict(unit.options))),
             "goal": "told" if self.told(unit.agent) else "discovered",
+            "behaviour": BEHAVIOUR,
         }
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from .files import replacing
+from ..errors import ConfigError
+from .files import refuse_to_replace, replacing
 from .store import ResultsStore
 from .summary import summarise
 
@@ -25,18 +26,31 @@ def _write_csv(path: Path, header: tuple[str, ...], rows) -> None:  # noqa: ANN0
         writer.writerows(rows)
 
 
-def export_csv(store: ResultsStore, path: str | Path, *, experiment: str | None = None) -> tuple[Path, Path]:
+def export_csv(
+    store: ResultsStore, path: str | Path, *, experiment: str | None = None, force: bool = False
+) -> tuple[Path, Path]:
     """Write the episodes of ``store`` (of one ``experiment``, or all) to ``path`` and their summary (one row per
     experiment, agent and episode, episodes counted from 1) beside it as ``<stem>-summary.csv``.
 
     Both are written under temporary names and renamed into place once both are complete: a full disk raises one
-    ``ConfigError`` and leaves the files there before as they were.
+    ``ConfigError`` and leaves the files there before as they were. Neither replaces the store itself, a
+    directory, a link, a device or a FIFO, nor (without ``force``) another SQLite database: each is refused with
+    one ``ConfigError`` before anything is written.
 
     Returns:
         The two paths written.
     """
+    from .. import checks
+
+    force = checks.flag("force", force)
+    if str(path) == "":
+        raise ConfigError("csv", "expected a file name, got an empty one")
     path = Path(path)
     summary_path = path.with_name(f"{path.stem}-summary{path.suffix or '.csv'}")
+    for target in (path, summary_path):
+        if target.resolve() == store.path.resolve():
+            raise ConfigError("csv", f"{target} is the results store being exported; it is not replaced")
+        refuse_to_replace(target, field="csv", force=force)
     names = [experiment] if experiment is not None else store.experiments()
     rows = []
     for name in names:
@@ -45,8 +59,10 @@ def export_csv(store: ResultsStore, path: str | Path, *, experiment: str | None 
                 rows.append(
                     (name, s.agent, e + 1, s.seeds, s.mean_score[e], s.se_score[e], s.mean_steps[e], s.goal_rate[e])
                 )
-    with replacing(path, field="csv") as tmp:
+    with replacing(path, field="csv", force=force) as tmp:
         _write_csv(tmp, EPISODE_COLUMNS, store.episodes(experiment))
-        with replacing(summary_path, field="csv") as summary_tmp:  # inside: an error names the file that failed
+        with replacing(
+            summary_path, field="csv", force=force
+        ) as summary_tmp:  # inside: an error names the file that failed
             _write_csv(summary_tmp, SUMMARY_COLUMNS, rows)
     return path, summary_path

@@ -10,18 +10,71 @@ from pathlib import Path
 
 from ..errors import ConfigError
 
-__all__ = ["replacing"]
+__all__ = ["replacing", "refuse_to_replace", "SQLITE_HEADER"]
+
+
+#: The first bytes of every SQLite database file.
+SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+def refuse_to_replace(path: str | Path, *, field: str, force: bool = False) -> Path:
+    """``path`` as a target the package may replace, or one :class:`ConfigError` naming ``field``: an empty name,
+    a directory, a symlink, a device, a FIFO or a socket is never replaced, and a SQLite database (a results
+    store) only with ``force``. A regular file is replaced whole (:func:`replacing`)."""
+    import stat
+
+    if str(path) == "":
+        raise ConfigError(field, "expected a file name, got an empty one")
+    path = Path(path)
+    try:
+        mode = path.lstat().st_mode
+    except FileNotFoundError:
+        return path
+    except OSError as exc:
+        raise ConfigError(field, f"cannot check {path} ({exc.strerror or exc})") from None
+    kind = next((name for test, name in _KINDS if test(mode)), None)
+    if kind is not None:
+        raise ConfigError(field, f"{path} is {kind}; it is not replaced (give a regular file's name)")
+    if stat.S_ISREG(mode) and not force and _is_sqlite(path):
+        raise ConfigError(field, f"{path} is a SQLite database (a results store?); it is not replaced without force")
+    return path
+
+
+def _is_sqlite(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return f.read(len(SQLITE_HEADER)) == SQLITE_HEADER
+    except OSError:
+        return False
+
+
+def _kinds() -> tuple:
+    import stat
+
+    return (
+        (stat.S_ISLNK, "a symbolic link"),
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISSOCK, "a socket"),
+    )
+
+
+_KINDS = _kinds()
 
 
 @contextlib.contextmanager
-def replacing(path: str | Path, *, field: str) -> Iterator[Path]:
+def replacing(path: str | Path, *, field: str, force: bool = False) -> Iterator[Path]:
     """A temporary name beside ``path`` (in the same directory, its own) for the block to write; renamed onto
     ``path`` when the block ends, so that a reader sees the file there before or the whole new one, never part.
 
-    If the block raises, the temporary file is removed and ``path`` stays as it was; an ``OSError`` (a full disk,
-    a read-only directory) is raised as one :class:`ConfigError` naming ``field``.
+    ``path`` must be one the package may replace (:func:`refuse_to_replace`: not a directory, link, device or FIFO,
+    nor a SQLite database unless ``force``). If the block raises, the temporary file is removed and ``path`` stays
+    as it was; an ``OSError`` (a full disk, a read-only directory) is raised as one :class:`ConfigError` naming
+    ``field``.
     """
-    path = Path(path)
+    path = refuse_to_replace(path, field=field, force=force)
     tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.part")
     try:
         yield tmp

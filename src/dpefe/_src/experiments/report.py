@@ -24,8 +24,9 @@ from typing import Protocol
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..version import __version__
-from .files import replacing
+from .files import refuse_to_replace, replacing
 from .published import CAVEATS, NOT_REPRODUCIBLE, PUBLISHED_SETTINGS, published_scores
 from .store import ResultsStore
 from .summary import AgentSummary, summarise
@@ -506,11 +507,18 @@ def write_report(
     *,
     title: str,
     beside: Sequence[ResultsStore] = (),
+    force: bool = False,
 ) -> Path:
     """Write the report to ``path`` (atomically: a full disk raises one ``ConfigError`` and leaves the report there
     before as it was) and return it; ``figures`` are the PNG/SVG paths by figure, ``beside`` other stores whose
-    claims to set beside this one's (the other preset's)."""
+    claims to set beside this one's (the other preset's). ``path`` may not be the store, a directory, a link, a
+    device or a FIFO, nor (without ``force``) a SQLite database: one ``ConfigError``, before anything is written."""
+    if str(path) == "":
+        raise ConfigError("out", "expected a file name, got an empty one")
     path = Path(path)
+    if path.resolve() == store.path.resolve():
+        raise ConfigError("out", f"{path} is the results store the report reads; it is not replaced")
+    path = refuse_to_replace(path, field="out", force=force)
     pngs = [p for paths in figures.values() for p in paths if Path(p).suffix == ".png"]
     parts = [
         f"# {title}",
@@ -531,6 +539,6 @@ def write_report(
         rel = os.path.relpath(png, path.parent)
         parts += [f"![{Path(png).stem}]({rel})", ""]
     parts += ["## Settings", "", *_settings(store), ""]
-    with replacing(path, field="out") as tmp:
+    with replacing(path, field="out", force=force) as tmp:
         tmp.write_text("\n".join(parts))
     return path

@@ -174,6 +174,10 @@ class ResultsStore:
                 db.close()
         except sqlite3.OperationalError as exc:
             raise _unusable(self.path, exc) from None
+        except sqlite3.DatabaseError as exc:  # a malformed page, a file that is no longer a database
+            raise ConfigError(
+                "store", f"the results store {self.path} is damaged ({exc}); nothing was changed"
+            ) from None
 
     def register_experiment(self, name: str, config: dict) -> None:
         """Record ``config`` for experiment ``name``; refuse a different config under a name already used by a run
@@ -184,16 +188,18 @@ class ResultsStore:
             ran = db.execute(
                 "SELECT 1 FROM runs WHERE experiment = ? AND status = 'finished' LIMIT 1", (name,)
             ).fetchone()
-            if row is None or (ran is None and json.loads(row[0]) != json.loads(text)):  # nothing run under it yet
+            if row is None or (
+                ran is None and _json(row[0], self.path, "experiments") != json.loads(text)
+            ):  # not run yet
                 db.execute(
                     "INSERT OR REPLACE INTO experiments (name, config, created) VALUES (?, ?, ?)",
                     (name, text, _now()),
                 )
-            elif json.loads(row[0]) != json.loads(text):
+            elif _json(row[0], self.path, "experiments") != json.loads(text):
                 raise ConfigError(
                     "experiment",
-                    f"{name!r} in {self.path} was run with another configuration "
-                    f"(stored: {row[0]}); choose another --name or --out to keep both",
+                    f"{name!r} in {self.path} was run with another configuration ("
+                    f"{_differences(json.loads(row[0]), config)}); choose another --name or --out to keep both",
                 )
 
     def register_agent(self, experiment: str, agent: str, config: dict) -> None:
@@ -207,22 +213,22 @@ class ResultsStore:
                 "SELECT 1 FROM runs WHERE experiment = ? AND agent = ? AND status = 'finished' LIMIT 1",
                 (experiment, agent),
             ).fetchone()
-            if row is None or (ran is None and json.loads(row[0]) != json.loads(text)):  # nothing run by it yet
+            if row is None or (ran is None and _json(row[0], self.path, "agents") != json.loads(text)):  # not run yet
                 db.execute(
                     "INSERT OR REPLACE INTO agents (experiment, agent, config) VALUES (?, ?, ?)",
                     (experiment, agent, text),
                 )
-            elif json.loads(row[0]) != json.loads(text):
+            elif _json(row[0], self.path, "agents") != json.loads(text):
                 raise ConfigError(
                     "agent",
                     f"{agent!r} in experiment {experiment!r} of {self.path} was run with another configuration "
-                    f"(stored: {row[0]}); choose another --name or --out to keep both",
+                    f"({_differences(json.loads(row[0]), config)}); choose another --name or --out to keep both",
                 )
 
     def experiment_config(self, name: str) -> dict | None:
         with self._connect() as db:
             row = db.execute("SELECT config FROM experiments WHERE name = ?", (name,)).fetchone()
-        return None if row is None else json.loads(row[0])
+        return None if row is None else _json(row[0], self.path, "experiments")
 
     def finished_seeds(self, experiment: str, agent: str) -> set[int]:
         """Seeds whose run of ``agent`` in ``experiment`` is complete: finished, with every episode it recorded
@@ -272,7 +278,7 @@ class ResultsStore:
             names = [d[0] for d in cursor.description]
             rows = [dict(zip(names, r, strict=True)) for r in cursor.fetchall()]
         for r in rows:
-            r["config"] = json.loads(r["config"] or "{}")
+            r["config"] = _json(r["config"] or "{}", self.path, "runs")
         return rows
 
     def write_run(
@@ -369,7 +375,7 @@ class ResultsStore:
         """The agents (labels) of ``experiment`` with their stored configurations, in order of registration."""
         with self._connect() as db:
             rows = db.execute("SELECT agent, config FROM agents WHERE experiment = ? ORDER BY rowid", (experiment,))
-            return [(a, json.loads(c)) for a, c in rows]
+            return [(a, _json(c, self.path, "agents")) for a, c in rows]
 
     def episodes(self, experiment: str | None = None, agent: str | None = None) -> list[tuple]:
         """Rows ``(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, terminated,
@@ -418,6 +424,17 @@ def _write_preferences(db: sqlite3.Connection, experiment: str, agent: str, seed
     )
 
 
+def _json(text: str, path: Path, table: str) -> dict:
+    """A stored configuration, or one ``ConfigError`` naming the store and table where it is damaged."""
+    try:
+        value = json.loads(text)
+    except (TypeError, ValueError):
+        value = None
+    if not isinstance(value, dict):
+        raise ConfigError("store", f"the results store {path} holds a damaged configuration in its {table} table")
+    return value
+
+
 def _unusable(path: Path, exc: sqlite3.OperationalError) -> ConfigError:
     """The one-line error for a store SQLite cannot open or write (read-only, full disk, locked too long)."""
     return ConfigError("out", f"cannot use the results store {path} ({exc}); results already in it are unchanged")
@@ -452,6 +469,25 @@ def _refuse_foreign(db: sqlite3.Connection, path: Path) -> None:
             raise ConfigError(
                 "out", f"{path} is not a dpefe results database (its table {table} has no {', '.join(sorted(missing))})"
             )
+
+
+def _differences(stored: dict, new: dict, prefix: str = "") -> str:
+    """The fields in which ``new`` differs from ``stored``, each with both values, as one phrase; a field the
+    stored configuration lacks was not recorded by the dpefe that made it, which so cannot prove the runs equal."""
+    new = json.loads(json.dumps(new, sort_keys=True))
+    parts = []
+    for key in sorted(set(stored) | set(new)):
+        name = f"{prefix}{key}"
+        if key not in stored:
+            parts.append(f"{name} not stored (made by an older dpefe, so the runs cannot be proven equal)")
+        elif key not in new:
+            parts.append(f"{name}: stored {stored[key]!r}, now absent")
+        elif isinstance(stored[key], dict) and isinstance(new[key], dict):
+            inner = _differences(stored[key], new[key], f"{name}.")
+            parts += [inner] if inner else []
+        elif stored[key] != new[key]:
+            parts.append(f"{name}: stored {stored[key]!r}, now {new[key]!r}")
+    return "; ".join(parts)
 
 
 def _now() -> str:

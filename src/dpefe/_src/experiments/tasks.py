@@ -80,12 +80,20 @@ def make_task(env: object, options: Mapping[str, Any], *, max_steps: int | None)
         if options:
             raise ConfigError("env_options", "a TabularTask takes no options")
         return env if max_steps is None else _with_max_steps(env, max_steps)
-    return _named_task(str(env), json.dumps(dict(options), sort_keys=True), max_steps)
+    version = None
+    if isinstance(env, str) and env.startswith("model:"):  # a file edited in place is a new task
+        try:
+            stat = Path(env.removeprefix("model:")).stat()
+            version = (stat.st_mtime_ns, stat.st_size)
+        except OSError:
+            pass  # load_model_task says what is wrong with the path
+    return _named_task(str(env), json.dumps(dict(options), sort_keys=True), max_steps, version)
 
 
 @functools.lru_cache(maxsize=32)
-def _named_task(env: str, options_json: str, max_steps: int | None) -> Task:
-    """Tasks are built once per process (a Gymnasium id reads its ``P`` once)."""
+def _named_task(env: str, options_json: str, max_steps: int | None, version: object = None) -> Task:
+    """Tasks are built once per process (a Gymnasium id reads its ``P`` once); ``version`` tells a model file's
+    contents apart."""
     options = json.loads(options_json)
     if env == "tmaze":
         from ..envs.tmaze import tmaze_task

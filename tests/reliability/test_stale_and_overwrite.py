@@ -1,0 +1,217 @@
+"""Nothing stale returned as new, nothing destroyed: a rerun into the same store with one setting changed (one task
+option, one array entry, one agent option) gets a refusal naming the field, never the old rows; no output replaces
+the store, another database, a directory, a link or a device; a damaged store is one line, not a traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+
+import numpy as np
+import pytest
+
+from dpefe import ConfigError, GenerativeModel
+from dpefe._src.cli import main
+from dpefe._src.experiments.export import export_csv
+from dpefe._src.experiments.report import write_report
+from dpefe._src.experiments.store import ResultsStore
+
+QUICK = ["--seeds", "2", "--episodes", "2", "--backend", "serial", "--quiet"]
+
+
+def run(capsys, out, *argv):
+    code = main(["run", *argv, *QUICK, "--out", str(out)])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err.strip()
+
+
+def corridor(path, slip=0.0):
+    """A corridor of 5 states as a model file; ``slip``: the right step fails (stays) with this probability."""
+    S = 5
+    B = np.zeros((S, S, 2))
+    for s in range(S):
+        B[max(s - 1, 0), s, 0] = 1.0
+        B[min(s + 1, S - 1), s, 1] += 1.0 - slip
+        B[s, s, 1] += slip
+    B[:, S - 1, :] = 0.0
+    B[S - 1, S - 1, :] = 1.0
+    D = np.zeros(S)
+    D[0] = 1.0
+    m = GenerativeModel.create(np.eye(S), B, D=D)
+    np.savez(path, A=m.dense_A(), B=m.dense_B(), D=m.D, goals=[S - 1], max_steps=20)
+
+
+def refused(code, err, *fields):
+    """One line, exit 2, naming each differing field."""
+    lines = err.splitlines()
+    return (
+        code == 2
+        and len(lines) == 1
+        and "was run with another configuration" in lines[0]
+        and all(f in lines[0] for f in fields)
+    )
+
+
+def test_a_maze_rerun_with_another_step_penalty_or_agent_option_is_refused(tmp_path, capsys):
+    out = tmp_path / "maze"
+    base = ["--agent", "random,q-learning", "--set", "max_steps=50"]
+    assert run(capsys, out, *base)[0] == 0
+    code, _, err = run(capsys, out, *base, "--set", "step_penalty=-0.002")
+    assert refused(code, err, "step_penalty: stored -0.001, now -0.002")
+    code, _, err = run(capsys, out, *base, "--set", "q-learning.step_size=0.25")
+    assert refused(code, err, "options.step_size")
+    code, text, _ = run(capsys, out, *base)  # the same settings resume: nothing to run, the same rows
+    assert code == 0 and "2 seeds" in text
+
+
+def test_a_tmaze_rerun_with_another_validity_is_refused(tmp_path, capsys):
+    out = tmp_path / "tmaze"
+    assert run(capsys, out, "--env", "tmaze", "--env-option", "validity=0.5", "--agent", "random")[0] == 0
+    code, _, err = run(capsys, out, "--env", "tmaze", "--env-option", "validity=1.0", "--agent", "random")
+    assert refused(code, err, "options.validity: stored 0.5, now 1.0", "content")
+
+
+def test_a_model_file_edited_in_place_is_a_new_task(tmp_path, capsys):
+    path, out = tmp_path / "corridor.npz", tmp_path / "model"
+    corridor(path)
+    argv = ["--env", f"model:{path}", "--agent", "random"]
+    assert run(capsys, out, *argv)[0] == 0
+    corridor(path, slip=0.45)  # the same name, one column changed
+    code, _, err = run(capsys, out, *argv)
+    assert refused(code, err, "content: stored")
+    corridor(path)  # put back as it was: the stored runs are those of this file again
+    assert run(capsys, out, *argv)[0] == 0
+
+
+def test_a_gymnasium_rerun_with_another_option_gets_new_rows_or_a_refusal(tmp_path, capsys):
+    out = tmp_path / "gym"
+    argv = ["--env", "gym:FrozenLake-v1", "--agent", "random"]
+    assert run(capsys, out, *argv, "--env-option", "is_slippery=true")[0] == 0
+    # by default the options are in the experiment's name: a new experiment, new rows
+    assert run(capsys, out, *argv, "--env-option", "is_slippery=false")[0] == 0
+    names = ResultsStore(out).experiments()
+    assert names == ["gym:FrozenLake-v1-is_slippery=True", "gym:FrozenLake-v1-is_slippery=False"]
+    # under one name given twice: refused
+    assert run(capsys, out, *argv, "--env-option", "is_slippery=true", "--name", "lake")[0] == 0
+    code, _, err = run(capsys, out, *argv, "--env-option", "is_slippery=false", "--name", "lake")
+    assert refused(code, err, "options.is_slippery: stored True, now False", "content")
+
+
+def test_a_store_made_before_the_behaviour_version_cannot_prove_its_runs_equal(tmp_path, capsys):
+    out = tmp_path / "old"
+    assert run(capsys, out, "--agent", "random", "--set", "max_steps=30")[0] == 0
+    with sqlite3.connect(out / "results.sqlite") as db:  # as an older dpefe stored it: no behaviour, no options
+        for agent, config in db.execute("SELECT agent, config FROM agents").fetchall():
+            old = {k: v for k, v in json.loads(config).items() if k != "behaviour"}
+            db.execute("UPDATE agents SET config = ? WHERE agent = ?", (json.dumps(old), agent))
+    code, _, err = run(capsys, out, "--agent", "random", "--set", "max_steps=30")
+    assert refused(code, err, "behaviour not stored (made by an older dpefe, so the runs cannot be proven equal)")
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("store")
+    assert main(["run", "--agent", "random", *QUICK, "--set", "max_steps=30", "--out", str(directory)]) == 0
+    return ResultsStore(directory)
+
+
+def targets(tmp_path, store):
+    """Targets that must never be replaced without --force (None: never, even with it)."""
+    other = tmp_path / "other.sqlite"
+    sqlite3.connect(other).execute("CREATE TABLE t (x)").connection.close()
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    link = tmp_path / "link.csv"
+    link.symlink_to(tmp_path / "elsewhere.csv")
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    return {
+        "the store": (store.path, "is the results store", False),
+        "another SQLite file": (other, "is a SQLite database", True),
+        "a directory": (folder, "is a directory", False),
+        "a symlink": (link, "is a symbolic link", False),
+        "a FIFO": (fifo, "is a FIFO", False),
+        "a character device": ("/dev/null", "is a character device", False),
+        "an empty name": ("", "empty", False),
+    }
+
+
+@pytest.mark.parametrize(
+    "kind",
+    ["the store", "another SQLite file", "a directory", "a symlink", "a FIFO", "a character device", "an empty name"],
+)
+def test_export_and_report_refuse_targets_they_must_not_replace(store, tmp_path, kind, capsys):
+    path, words, forcible = targets(tmp_path, store)[kind]
+    before = store.path.read_bytes()
+    with pytest.raises(ConfigError, match=words):
+        export_csv(store, path)
+    with pytest.raises(ConfigError, match=words):
+        write_report(store, path, {}, title="t")
+    code = main(["export", str(store.path.parent), "--csv", str(path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and words in err[0]
+    assert store.path.read_bytes() == before  # the store is untouched
+    if forcible:
+        export_csv(store, path, force=True)  # an explicit force replaces another database
+        assert path.read_text().startswith("experiment,agent,seed")
+    elif kind != "an empty name":
+        with pytest.raises(ConfigError, match=words):
+            export_csv(store, path, force=True)
+    assert not os.path.islink(path) or kind == "a symlink"
+
+
+def test_a_regular_file_is_replaced_whole(store, tmp_path):
+    path = tmp_path / "episodes.csv"
+    path.write_text("old")
+    export_csv(store, path)
+    assert path.read_text().startswith("experiment,agent,seed")
+
+
+def test_a_damaged_store_is_one_line_not_a_traceback(store, tmp_path, capsys):
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    data = bytearray(store.path.read_bytes())
+    data[4096:8192] = b"\xff" * 4096  # a malformed page
+    (broken / "results.sqlite").write_bytes(bytes(data))
+    for argv in (["report", str(broken)], ["export", str(broken), "--csv", str(tmp_path / "x.csv")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("dpefe: error: ")
+
+
+def test_a_store_with_damaged_json_is_one_line(store, tmp_path, capsys):
+    damaged = tmp_path / "json"
+    damaged.mkdir()
+    (damaged / "results.sqlite").write_bytes(store.path.read_bytes())
+    with sqlite3.connect(damaged / "results.sqlite") as db:
+        db.execute("UPDATE experiments SET config = '{not json'")
+        db.execute("UPDATE agents SET config = '[1, 2'")
+    for argv in (
+        ["report", str(damaged)],
+        ["export", str(damaged), "--csv", str(tmp_path / "y.csv")],
+        ["run", "--agent", "random", *QUICK, "--set", "max_steps=30", "--out", str(damaged)],
+    ):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "damaged configuration" in err[0]
+
+
+def test_the_exploration_rate_and_the_prior_count_each_have_one_name(tmp_path, capsys):
+    from dpefe import paper_task
+    from dpefe._src.experiments.agents import build_agent
+
+    task = paper_task("maze-11x11")
+    assert build_agent("q-learning", task, [0], epsilon=0.2).config.epsilon == 0.2
+    assert build_agent("dyna-q", task, [0], epsilon=0.3).config.epsilon == 0.3
+    dpefe = build_agent("dpefe", task, [0], prior_count=1e-3)
+    np.testing.assert_allclose(dpefe.b[0, :, 0, 0], 1e-3)
+    with pytest.raises(ConfigError, match="epsilon: renamed prior_count"):
+        build_agent("dpefe", task, [0], epsilon=1e-3)
+    with pytest.raises(ConfigError, match="prior_count: not an option of QLearningAgent"):
+        build_agent("q-learning", task, [0], prior_count=1e-3)
+    code, text, err = run(capsys, tmp_path, "--agent", "q-learning", "--set", "q-learning.epsilon=0.2",
+                          "--set", "max_steps=20")  # fmt: skip
+    assert code == 0 and err == ""
+    code, _, err = run(capsys, tmp_path / "b", "--agent", "dpefe", "--set", "dpefe.epsilon=0.2")
+    assert code == 2 and "renamed prior_count" in err and len(err.splitlines()) == 1
