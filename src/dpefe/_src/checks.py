@@ -185,9 +185,27 @@ def distribution(field: str, value: object, *, ndim: int) -> np.ndarray:
     return arr
 
 
+#: The range of a Dirichlet count: a positive count below the smallest normal float (a subnormal) loses its
+#: precision and its reciprocal overflows; one above 1e300 overflows the sums a learner forms.
+COUNT_RANGE = (float(np.finfo(float).tiny), 1e300)
+
+
+def dirichlet_count(field: str, value: object) -> float:
+    """A flat Dirichlet count: a number in :data:`COUNT_RANGE`."""
+    count = real_number(field, value)
+    low, high = COUNT_RANGE
+    if not low <= count <= high:
+        raise ConfigError(field, f"expected a count in [{low:.3g}, {high:.3g}], got {value!r}")
+    return count
+
+
 def counts(field: str, value: object, *, ndim: int) -> np.ndarray:
-    """Dirichlet counts: finite, non-negative, every column (first of the ``ndim`` trailing axes) summing to > 0."""
+    """Dirichlet counts: finite, non-negative, every column (first of the ``ndim`` trailing axes) summing to > 0,
+    and no entry outside 0 or :data:`COUNT_RANGE` (no subnormal, nothing above 1e300)."""
     arr = number_array(field, value, ndim=ndim)
+    low, high = COUNT_RANGE
+    if np.any(((arr > 0) & (arr < low)) | (arr > high)):
+        raise ModelError(field, f"expected counts of 0 or in [{low:.3g}, {high:.3g}] (no subnormal numbers)")
     if np.any(arr.sum(axis=arr.ndim - ndim) <= 0):
         raise ModelError(field, "every column needs a positive total count (add a small prior)")
     return arr

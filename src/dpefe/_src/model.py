@@ -78,10 +78,11 @@ class Dirichlet:
         """A flat prior: ``epsilon`` on every entry of a ``shape`` array (``(O, S)``, ``(S, S, U)`` or ``(S,)``),
         for ``runs`` runs (None: one, without a batch axis; a sparse state always has a run axis)."""
         shape = tuple(checks.whole_number("shape", n, low=1) for n in shape)
-        eps = checks.positive("epsilon", epsilon)
+        eps = checks.dirichlet_count("epsilon", epsilon)
+        runs = None if runs is None else checks.whole_number("runs", runs, low=1)
         if sparse and len(shape) >= 2:
             return cls(shape, table=ColumnTable.flat(shape[0], shape[1:], runs or 1, eps))
-        batch = () if runs is None else (checks.whole_number("runs", runs, low=1),)
+        batch = () if runs is None else (runs,)
         return cls(shape, counts=np.full(batch + shape, eps))
 
     @classmethod
@@ -175,7 +176,11 @@ class GenerativeModel:
                 or batch axes that do not agree.
         """
         A_, O, S = _likelihood(A)
+        if O < 1 or S < 1:
+            raise ModelError("A", f"expected at least one outcome and one state, got shape [{O}, {S}]")
         B_, U = _transitions(B, S)
+        if U < 1:
+            raise ModelError("B", "expected at least one action, got none")
         log_C_ = _preferences(C, log_C, O)
         D_ = _initial(D, S)
         E_ = np.full(U, 1.0 / U) if E is None else checks.distribution("E", E, ndim=1)

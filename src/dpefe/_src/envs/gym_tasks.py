@@ -130,7 +130,8 @@ class GymTask:
             self.table = None if P is None else dynamics_table(P, self.num_states, self.num_actions)
         finally:
             env.close()
-        self.max_steps = checks.whole_number("max_steps", max_steps or spec_steps or DEFAULT_MAX_STEPS, low=1)
+        steps = max_steps or spec_steps or DEFAULT_MAX_STEPS
+        self.max_steps = checks.whole_number("max_steps", steps, low=1, high=10**9)
         self._initial = None if initial is None else np.asarray(initial, dtype=float) / np.sum(initial)
         self.name = "gym:" + self.env_id + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
 
@@ -151,6 +152,9 @@ class GymTask:
             raise ConfigError("env", f"gym:{self.env_id}: {str(exc).splitlines()[0]}") from None
         except TypeError as exc:
             raise ConfigError("env_options", f"gym:{self.env_id} does not take these options: {exc}") from None
+        except (KeyError, ValueError, IndexError) as exc:  # a value the environment cannot build from
+            options = ", ".join(f"{k}={v!r}" for k, v in self.make_options.items())
+            raise ConfigError("env_options", f"gym:{self.env_id} cannot be made with {options} ({exc!r})") from None
 
     # ---------------------------------------------------------------- the task
 

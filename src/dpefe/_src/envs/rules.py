@@ -175,7 +175,7 @@ class GridTask:
             "noise": checks.choice("noise", self.noise, Noise),
             "goal_reward": checks.real_number("goal_reward", self.goal_reward),
             "step_penalty": checks.real_number("step_penalty", self.step_penalty),
-            "max_steps": checks.whole_number("max_steps", self.max_steps, low=1),
+            "max_steps": checks.whole_number("max_steps", self.max_steps, low=1, high=10**9),
             "slip": checks.probability("slip", self.slip, below_one=True),
             "observation_noise": checks.probability("observation_noise", self.observation_noise, below_one=True),
         }

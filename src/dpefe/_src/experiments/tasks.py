@@ -114,30 +114,41 @@ def _named_task(env: str, options_json: str, max_steps: int | None, version: obj
 def _with_max_steps(task: Any, max_steps: int) -> Any:
     import dataclasses
 
-    return dataclasses.replace(task, max_steps=checks.whole_number("max_steps", max_steps, low=1))
+    return dataclasses.replace(task, max_steps=checks.whole_number("max_steps", max_steps, low=1, high=10**9))
 
 
 def load_model_task(path: str | Path, *, max_steps: int | None = None) -> Task:
     """A :class:`~dpefe.TabularTask` from an ``.npz`` file of arrays ``A``, ``B``, ``D`` (optional), ``C`` or
     ``log_C`` (optional), ``goals`` (state indices), optional ``terminal`` (default: the goals), ``rewards``
     ``[S]`` (default: 1 at a goal) and ``max_steps`` (default 100)."""
+    import zipfile
+
     from ..envs.tabular import TabularTask
 
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise ValueError("it holds one array, not an .npz archive of named arrays")
+        with loaded as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError) as exc:
-        raise ConfigError("env", f"cannot read the model file {path}: {exc}") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigError("env", f"cannot read the model file {path}: {exc or type(exc).__name__}") from None
     known = {"A", "B", "C", "log_C", "D", "E", "goals", "terminal", "rewards", "max_steps"}
     unknown = sorted(set(arrays) - known)
     if unknown or "A" not in arrays or "B" not in arrays:
         problem = f"holds an unknown array {unknown[0]!r}" if unknown else "needs arrays A and B"
         raise ConfigError("env", f"the model file {path} {problem} (arrays: {', '.join(sorted(known))})")
+    for name in ("A", "B"):
+        if arrays[name].size == 0:
+            raise ConfigError("env", f"the model file {path} holds an empty {name} (shape {arrays[name].shape})")
     model = GenerativeModel.create(
         arrays["A"], arrays["B"], arrays.get("C"), arrays.get("D"), arrays.get("E"), log_C=arrays.get("log_C")
     )
-    steps = max_steps if max_steps is not None else int(arrays.get("max_steps", 100))
+    stored = arrays.get("max_steps", np.array(100))
+    if stored.ndim != 0 or not checks.is_whole(stored.item()):
+        raise ConfigError("max_steps", f"the model file {path} holds max_steps {stored.tolist()!r}, not a whole number")
+    steps = checks.whole_number("max_steps", max_steps if max_steps is not None else stored.item(), low=1, high=10**9)
     terminal = arrays.get("terminal")
     return TabularTask.create(
         model,

@@ -34,7 +34,7 @@ import numpy as np
 
 from .. import checks
 from ..efe import column_efe, column_novelty, novelty_weights
-from ..errors import ConfigError, ModelError
+from ..errors import ConfigError, IntractableError, ModelError
 from ..model import Dirichlet, GenerativeModel
 from ..tables import ColumnTable
 from .inputs import (
@@ -105,6 +105,7 @@ def dp_efe(
     novelty = novelty_scale(novelty, learned=learns(model), owner="dp_efe")
     batch = np.broadcast_shapes(model.batch_shape, log_c.shape[:-1])
     R = int(np.prod(batch, dtype=np.int64))
+    _refuse_unaffordable(R, T, model.num_actions, model.num_states)
     G = np.empty((R, T, model.num_actions, model.num_states))
     lc = np.ascontiguousarray(np.broadcast_to(log_c, batch + log_c.shape[-1:]).reshape(R, -1))
     for rows, plan in _plans(model, batch, exploit_structure):
@@ -114,6 +115,19 @@ def dp_efe(
 
 #: ``plan(rows, log_C, T, gamma, ambiguity, G, *, novelty)`` writes the plans of runs ``rows`` to ``G[rows]``.
 Plan = Callable[..., None]
+
+
+def _refuse_unaffordable(R: int, T: int, U: int, S: int) -> None:
+    """One :class:`IntractableError` naming the bytes when the plans ``G [R, T, U, S]`` cannot fit in memory."""
+    from .memory import available_memory, format_bytes
+
+    need, free = 8.0 * R * T * U * S, available_memory()
+    if need > free:
+        raise IntractableError(
+            "horizon",
+            f"the plans G [{R}, {T}, {U}, {S}] of horizon {T} need {format_bytes(need)}, more than the "
+            f"{format_bytes(free)} available; use a shorter horizon",
+        )
 
 
 def _plans(model: GenerativeModel, batch: tuple[int, ...], exploit_structure: bool) -> list[tuple[np.ndarray, Plan]]:
