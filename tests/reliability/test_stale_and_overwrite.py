@@ -215,3 +215,69 @@ def test_the_exploration_rate_and_the_prior_count_each_have_one_name(tmp_path, c
     assert code == 0 and err == ""
     code, _, err = run(capsys, tmp_path / "b", "--agent", "dpefe", "--set", "dpefe.epsilon=0.2")
     assert code == 2 and "renamed prior_count" in err and len(err.splitlines()) == 1
+
+
+def _model_files(tmp_path):
+    """Model files that cannot be a task, each with the words of its refusal."""
+    good = tmp_path / "good.npz"
+    corridor(good)
+    data = good.read_bytes()
+    files = {}
+    (tmp_path / "empty.npz").write_bytes(b"")
+    files["empty"] = (tmp_path / "empty.npz", "cannot read the model file")
+    (tmp_path / "truncated.npz").write_bytes(data[: len(data) // 2])
+    files["truncated"] = (tmp_path / "truncated.npz", "cannot read the model file")
+    flipped = bytearray(data)
+    flipped[200] ^= 0xFF  # inside the first array's bytes: its CRC fails
+    (tmp_path / "crc.npz").write_bytes(bytes(flipped))
+    files["bad CRC"] = (tmp_path / "crc.npz", "cannot read the model file")
+    np.save(tmp_path / "plain.npy", np.eye(3))
+    files["a plain .npy"] = (tmp_path / "plain.npy", "not an .npz archive")
+    np.savez(tmp_path / "zero.npz", A=np.zeros((0, 0)), B=np.zeros((0, 0, 1)), goals=[])
+    files["0 states"] = (tmp_path / "zero.npz", "holds an empty A")
+    with np.load(good) as arrays:
+        np.savez(tmp_path / "steps.npz", **{**dict(arrays), "max_steps": 2.5})
+    files["fractional max_steps"] = (tmp_path / "steps.npz", "not a whole number")
+    return files
+
+
+@pytest.mark.parametrize("kind", ["empty", "truncated", "bad CRC", "a plain .npy", "0 states", "fractional max_steps"])
+def test_a_model_file_that_cannot_be_a_task_is_one_line(tmp_path, capsys, kind):
+    path, words = _model_files(tmp_path)[kind]
+    code, _, err = run(capsys, tmp_path / "out", "--env", f"model:{path}", "--agent", "random")
+    assert code == 2 and len(err.splitlines()) == 1 and words in err and err.startswith("dpefe: error: ")
+
+
+@pytest.mark.parametrize(
+    "call, words",
+    [
+        (lambda: GenerativeModel.create(np.zeros((0, 0)), np.zeros((0, 0, 1))), "A: expected at least one"),
+        (lambda: GenerativeModel.create(np.eye(3), np.zeros((3, 3, 0))), "B: expected at least one action"),
+        (lambda: __import__("dpefe").Dirichlet.flat((3, 3, 2), 1e-310), "epsilon: expected a count in"),
+        (lambda: __import__("dpefe").Dirichlet.flat((3, 3, 2), 5e-324), "epsilon: expected a count in"),
+        (lambda: __import__("dpefe").Dirichlet.flat((3, 3, 2), 1e301), "epsilon: expected a count in"),
+        (lambda: __import__("dpefe").Dirichlet.flat((3, 3, 2), 1.0, runs=0), "runs: expected a whole number"),
+        (lambda: __import__("dpefe").Dirichlet.from_counts(np.full((3, 3, 2), 1e-310), ndim=3), "no subnormal"),
+        (lambda: __import__("dpefe").paper_task("maze-11x11", max_steps=2**63), "max_steps: expected a whole number"),
+    ],
+)
+def test_degenerate_models_priors_and_time_outs_are_refused_by_name(call, words):
+    with pytest.raises(ValueError, match=words) as err:
+        call()
+    assert "\n" not in str(err.value)
+
+
+def test_a_horizon_whose_plans_cannot_fit_is_intractable_with_the_bytes():
+    from dpefe import IntractableError, dp_efe
+
+    B = np.stack([np.eye(3)] * 2, axis=-1)
+    with pytest.raises(IntractableError, match=r"horizon: the plans G \[1, 1000000000, 2, 3\] .* need 44.7 GiB"):
+        dp_efe(np.eye(3), B, np.full(3, 1 / 3), 10**9)
+
+
+def test_a_gymnasium_option_the_environment_cannot_build_from_is_one_line(tmp_path, capsys):
+    code, _, err = run(capsys, tmp_path, "--env", "gym:FrozenLake-v1", "--env-option", "map_name=9x9")
+    assert (
+        code == 2
+        and err == "dpefe: error: env_options: gym:FrozenLake-v1 cannot be made with map_name='9x9' (KeyError('9x9'))"
+    )
