@@ -375,7 +375,16 @@ def published_section(store: ResultsStore) -> list[str]:
         f"|ours - published| <= max({CONSISTENT_FLOOR:g} points, {CONSISTENT_SE:g} combined standard errors); a row "
         f"when both are."
     )
-    lines = ["## Ours against the published scores", "", rule, "", table, ""]
+    lines = ["## Ours against the published scores", "", rule, ""]
+    if store_preset(store) != "reference":
+        lines += [
+            "These runs are not the published code's: the paper preset's agents and the paper's noise model (the "
+            "intended move or a perpendicular one, the true cell observed or a neighbour) follow the paper's text. A "
+            "departure here measures how far the text, as implemented, lies from the published code; "
+            "`--preset reference` is the one to compare row by row.",
+            "",
+        ]
+    lines += [table, ""]
     lines.append(f"Rows that depart: {', '.join(departs)}." if departs else "No judged row departs.")
     for (name, agent), why in NOT_REPRODUCIBLE.items():
         lines += ["", f"The published {name} {agent} scores are {why}. docs/agents.md gives the evidence."]
