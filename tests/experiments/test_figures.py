@@ -83,7 +83,8 @@ def test_the_performance_figure_has_one_line_per_agent_with_the_mean_scores(stor
     (ax,) = fig.axes
     lines = {line.get_gid(): line for line in ax.get_lines()}
     data = figures.performance_data(store, "paper/det-11x11")
-    assert set(lines) == set(data)
+    # ours, the published code's dashed beside each (a paper experiment), and the legend's entry for them
+    assert set(lines) == set(data) | {f"published:{label}" for label in data} | {"published"}
     for label, (episode, mean, _) in data.items():
         np.testing.assert_array_equal(lines[label].get_xdata(), episode)
         np.testing.assert_allclose(lines[label].get_ydata(), mean)

@@ -182,7 +182,9 @@ def _draw_performance(store: ResultsStore, experiment: str) -> Figure:
             ax.fill_between(px, pmean - pse, pmean + pse, color=colour, alpha=0.08, linewidth=0)
             ax.plot(px, pmean, color=colour, linewidth=1.1, linestyle="--", gid=f"published:{label}")
     if published.keys() & data.keys():
-        ax.plot([], [], color="0.3", linewidth=1.1, linestyle="--", label="published code\n(saved scores)")
+        ax.plot(
+            [], [], color="0.3", linewidth=1.1, linestyle="--", label="published code\n(saved scores)", gid="published"
+        )
     n = max((len(x) for x, _, _ in data.values()), default=0)
     every = (store.experiment_config(experiment) or {}).get("goal_change_every")
     if every:
