@@ -30,15 +30,25 @@ from ._src.agents.si_dpefe import SIDPEFEAgent, SIDPEFEConfig
 from ._src.envs.maze import MAZE_NAMES, Maze, load_maze
 from ._src.envs.rules import ACTION_NAMES, EAST, NORTH, SOUTH, WEST, GridTask, Noise, Variant, paper_task
 from ._src.errors import ConfigError, ExperimentFailed, InputError, IntractableError, ModelError
-from ._src.inference import infer_states, predict_states
-from ._src.learning import update_desirability, z_learning_rate
-from ._src.maths import LOG_FLOOR, dirichlet_mean, entropy, kl_divergence, log_stable, softmax
+from ._src.maths import LOG_FLOOR
 from ._src.model import Dirichlet, FullyObserved, GenerativeModel
-from ._src.planning.classical import PolicyEFE, caif_efe, first_action_marginal, policy_posterior
+from ._src.planning.classical import PolicyEFE, caif_efe, policy_posterior
 from ._src.planning.dp import dp_efe, efe_at_belief
 from ._src.planning.one_step import one_step_efe
 from ._src.planning.si_dpefe import si_dpefe_efe, si_dpefe_search
 from ._src.planning.sophisticated import SearchTree, si_efe, si_search
+from ._src.public import (
+    dirichlet_mean,
+    entropy,
+    first_action_marginal,
+    infer_states,
+    kl_divergence,
+    log_stable,
+    predict_states,
+    softmax,
+    update_desirability,
+    z_learning_rate,
+)
 from ._src.pymdp_models import from_pymdp, to_pymdp
 from ._src.seeds import RunSeeds
 from ._src.version import __version__

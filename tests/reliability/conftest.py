@@ -35,6 +35,8 @@ CATEGORIES = {
     "test_full_disk.py": "full output location",
     "test_kill_sweeps.py": "kills, signals and backends",
     "test_learning_faults.py": "learning faults",
+    "test_public_helpers.py": "bad inputs refused in one line",
+    "test_stale_and_overwrite.py": "stale results and outputs that must not be replaced",
     "test_belief_tolerance.py": "learning faults",
 }
 _TALLY_KEY = pytest.StashKey[dict]()

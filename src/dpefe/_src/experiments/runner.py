@@ -76,6 +76,7 @@ def run_batch(
     from .. import checks
 
     compiled = checks.flag("compiled", compiled)
+    episodes = checks.whole_number("episodes", episodes, low=1)
     N = len(seeds)
     env, info = _start(env, agent, env_seeds, tell_goals)
     tally = _Tally(seeds, info, on_run, agent if keep_preferences else None)
@@ -286,8 +287,11 @@ def run_seeds(
         batch_size: runs stepped together.
         options: passed on to :func:`run_batch` (``tell_goals``, ``on_run``, ``on_steps``, ...).
     """
-    seeds = [int(s) for s in seeds]
-    size = max(1, len(seeds) if batch_size is None else int(batch_size))
+    from .. import checks
+
+    episodes = checks.whole_number("episodes", episodes, low=1)
+    seeds = [int(s) for s in checks.seed_list(seeds)]
+    size = len(seeds) if batch_size is None else checks.whole_number("batch_size", batch_size, low=1)
     out: list[RunResult] = []
     for i in range(0, len(seeds), size):
         batch = seeds[i : i + size]

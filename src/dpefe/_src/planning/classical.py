@@ -177,7 +177,12 @@ def caif_efe(
     log_c = preferences(model, "caif_efe")
     nov = prediction_novelty(model, A_, B_, novelty, "caif_efe")
     check_enumeration_fits(
-        model.num_states, model.num_obs, model.num_actions, T, memory_limit=memory_limit, force=force
+        model.num_states,
+        model.num_obs,
+        model.num_actions,
+        T,
+        memory_limit=memory_limit,
+        force=checks.flag("force", force),
     )
     return enumerate_policies(A_, B_, log_c, qs_, T, ambiguity=checks.flag("ambiguity", ambiguity), novelty=nov)
 

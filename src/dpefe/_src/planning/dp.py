@@ -102,6 +102,7 @@ def dp_efe(
     gamma = checks.precision("gamma", gamma)
     log_c = preferences(model, "dp_efe")
     ambiguity = checks.flag("ambiguity", ambiguity)
+    exploit_structure = checks.flag("exploit_structure", exploit_structure)
     novelty = novelty_scale(novelty, learned=learns(model), owner="dp_efe")
     batch = np.broadcast_shapes(model.batch_shape, log_c.shape[:-1])
     R = int(np.prod(batch, dtype=np.int64))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import checks
 from ..efe import state_efe
 from ..maths import entropy
 from .classical import check_belief, dense_model, prediction_novelty
@@ -40,7 +41,7 @@ def one_step_efe(
     qs_ = check_belief(args["qs"], model.num_states)
     nov = prediction_novelty(model, A_, B_, novelty, "one_step_efe")
     qs_next = np.einsum("tsu,s->ut", B_, qs_)  # [U, S]
-    h = entropy(A_, axis=0) if ambiguity and A_ is not None else None
+    h = entropy(A_, axis=0) if checks.flag("ambiguity", ambiguity) and A_ is not None else None
     G = state_efe(qs_next, A_, preferences(model, "one_step_efe"), h_A=h)
     if nov is not None:
         G = G - nov(qs_[None], qs_next)
