@@ -215,3 +215,18 @@ def test_run_seeds_refuses_a_number_of_episodes_that_is_not_a_whole_number_above
         ),  # fmt: skip
         "episodes",
     )
+
+
+def test_unpruned_si_refuses_a_tree_too_large_to_build_in_time_unless_forced(monkeypatch):
+    from dpefe._src.planning import sophisticated
+
+    rng = np.random.default_rng(0)
+    A4 = dpefe.dirichlet_mean(rng.random((4, 4)) + 0.1)
+    B4 = dpefe.dirichlet_mean(rng.random((4, 4, 4)) + 0.1)
+    C4, q4 = dpefe.softmax(np.arange(4.0)), np.full(4, 0.25)
+    err = assert_refused(lambda: dpefe.si_efe(A4, B4, C4, q4, 12, prune=False), "horizon")
+    assert "16,777,216 nodes" in str(err) and "force=True" in str(err)
+    monkeypatch.setattr(sophisticated, "MAX_LEVEL_NODES", 64)  # a small limit, to see force pass it
+    assert_refused(lambda: dpefe.si_efe(A4, B4, C4, q4, 3, prune=False), "horizon")
+    tree = dpefe.si_search(A4, B4, C4, q4, 3, prune=False, force=True)
+    assert tree.nodes_per_depth[-1] == 256

@@ -276,9 +276,22 @@ def _level_bytes(num_children: int, num_states: int, num_obs: int, num_actions: 
     return 8 * num_children * (3 * num_states + num_actions * (num_states + 2 * num_obs) + 4 * num_actions)
 
 
+#: The most nodes one level of the tree may hold without ``force``: building a level takes about 4 us a node (4.6 s
+#: for the 2**20 leaves of an unpruned depth-6 tree of 4 states, 4 outcomes and 4 actions), so a tree refused
+#: here would take minutes to build before its memory ran out.
+MAX_LEVEL_NODES = 2**22
+
+
 def _check_level(n_children, held, S, O, U, T, depth, settings: SearchSettings, field: str) -> None:
     """Raise :class:`IntractableError` naming ``field`` (the ``horizon`` of SI, the ``depth`` of SI with DPEFE
-    leaves, ``T``) when building the next level would exceed the memory limit."""
+    leaves, ``T``) when building the next level would exceed the memory limit or :data:`MAX_LEVEL_NODES`."""
+    if n_children > MAX_LEVEL_NODES and not settings.force:
+        raise IntractableError(
+            field,
+            f"sophisticated inference at {field} {T} grows a tree of {n_children:,} nodes at depth {depth + 1}, "
+            f"more than {MAX_LEVEL_NODES:,} (about {4e-6 * n_children:,.0f} s to build that level alone); use a "
+            f"shorter {field}, pruning, DPEFE (dp_efe), or force=True",
+        )
     need = held + 2 * 8 * n_children + _level_bytes(n_children, S, O, U)
     if need > settings.memory_limit and not settings.force:
         raise IntractableError(
