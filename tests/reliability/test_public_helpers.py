@@ -230,3 +230,27 @@ def test_unpruned_si_refuses_a_tree_too_large_to_build_in_time_unless_forced(mon
     assert_refused(lambda: dpefe.si_efe(A4, B4, C4, q4, 3, prune=False), "horizon")
     tree = dpefe.si_search(A4, B4, C4, q4, 3, prune=False, force=True)
     assert tree.nodes_per_depth[-1] == 256
+
+
+SPARSE = {
+    "complex A": (lambda sp: (sp.csr_array(np.eye(3) * (1 + 1j)), [sp.csr_array(np.eye(3))] * 2), "A"),
+    "boolean A": (lambda sp: (sp.csr_array(np.eye(3, dtype=bool)), [sp.csr_array(np.eye(3))] * 2), "A"),
+    "complex B slice": (
+        lambda sp: (np.eye(3), [sp.csr_array(np.eye(3) * (1 + 0j)), sp.csr_array(np.eye(3))]),
+        "B[:, :, 0]",
+    ),  # fmt: skip
+    "boolean B slice": (
+        lambda sp: (np.eye(3), [sp.csr_array(np.eye(3)), sp.csr_array(np.eye(3, dtype=bool))]),
+        "B[:, :, 1]",
+    ),  # fmt: skip
+    "complex dense B slice": (lambda sp: (np.eye(3), [np.eye(3) * (1 + 0j), np.eye(3)]), "B[:, :, 0]"),
+}
+
+
+@pytest.mark.parametrize("case", list(SPARSE))
+def test_sparse_input_is_checked_as_dense_input_is(case):
+    import scipy.sparse as sp
+
+    make, field = SPARSE[case]
+    A_, B_ = make(sp)
+    assert_refused(lambda: dpefe.GenerativeModel.create(A_, B_), field)

@@ -270,12 +270,25 @@ def _slices(slices: Sequence[sp.sparray]) -> tuple[ColumnTable, int, int]:
     out = []
     for u, b in enumerate(slices):
         name = f"B[:, :, {u}]"
-        m = sp.csr_array(b, dtype=float)
+        m = _sparse_reals(name, b) if sp.issparse(b) else sp.csr_array(checks.real_array(name, b, ndim=2))
         if m.ndim != 2 or m.shape[0] != m.shape[1] or (out and m.shape != out[0].shape):
             raise ModelError(name, f"expected a square [S, S] slice like the first, got shape {m.shape}")
         _check_sparse_columns(name, m)
         out.append(m)
     return ColumnTable.from_slices(out), out[0].shape[0], len(out)
+
+
+def _sparse_reals(name: str, m: object) -> sp.csr_array:
+    """A scipy sparse matrix as a float CSR array, refusing complex and boolean entries as the dense checks do
+    (a conversion to float would drop an imaginary part without a word)."""
+    kind = np.dtype(m.dtype).kind  # type: ignore[attr-defined]
+    if kind == "c":
+        raise ModelError(name, "expected real numbers, got complex values")
+    if kind == "b":
+        raise ModelError(name, "expected numbers, got booleans (use a float matrix)")
+    if kind not in "iuf":
+        raise ModelError(name, f"expected a numeric sparse matrix, got dtype {m.dtype}")  # type: ignore[attr-defined]
+    return sp.csr_array(m, dtype=float)
 
 
 def _check_sparse_columns(name: str, m: sp.csr_array) -> None:
@@ -298,7 +311,7 @@ def _likelihood(A: object) -> tuple[Likelihood, int, int]:
             raise ModelError("A", f"a Dirichlet over A must have shape [O, S], got {A.shape}")
         return A, A.shape[0], A.shape[1]
     if sp.issparse(A):
-        A = sp.csr_array(A, dtype=float)
+        A = _sparse_reals("A", A)
         if A.ndim != 2:
             raise ModelError("A", f"expected a sparse [O, S] matrix, got shape {A.shape}")
         _check_sparse_columns("A", A)
