@@ -281,3 +281,18 @@ def test_a_gymnasium_option_the_environment_cannot_build_from_is_one_line(tmp_pa
         code == 2
         and err == "dpefe: error: env_options: gym:FrozenLake-v1 cannot be made with map_name='9x9' (KeyError('9x9'))"
     )
+
+
+def test_a_ray_address_that_cannot_be_joined_is_one_line(tmp_path, capsys):
+    pytest.importorskip("ray")
+    try:
+        import grpc  # noqa: F401 - Ray's client needs it; without it, ray:// cannot be joined
+    except ImportError:
+        address = "ray://127.0.0.1:10001"
+    else:
+        pytest.skip("Ray's client is installed; joining an absent ray:// cluster would wait for its time-out")
+    argv = ["run", "--agent", "random", "--seeds", "1", "--episodes", "1", "--quiet", "--out", str(tmp_path)]
+    code = main([*argv, "--backend", "ray", "--address", address])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert err.startswith(f"dpefe: error: address: cannot join the Ray cluster at '{address}'")

@@ -284,7 +284,11 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
         options: dict = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
         if address is None:
             options["num_cpus"] = workers or default_workers()
-        ray.init(address=address, **options)
+        try:
+            ray.init(address=address, **options)
+        except (ConnectionError, ValueError, RuntimeError) as exc:  # no cluster there, or no client package
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ConfigError("address", f"cannot join the Ray cluster at {address!r}: {first}") from None
     try:
         queue = Queue()
         task = ray.remote(num_cpus=1, max_retries=3)(_ray_work)  # a worker that dies is retried
