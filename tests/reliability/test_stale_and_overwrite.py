@@ -296,3 +296,20 @@ def test_a_ray_address_that_cannot_be_joined_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
     assert err.startswith(f"dpefe: error: address: cannot join the Ray cluster at '{address}'")
+
+
+def test_a_sweep_too_large_to_run_is_refused_at_once(tmp_path, capsys):
+    import time
+
+    from dpefe._src.experiments.config import MAX_SWEEP_POINTS
+
+    toml = tmp_path / "huge.toml"
+    grid = ", ".join(str(0.001 * (i + 1)) for i in range(1000))
+    toml.write_text(
+        f'agents = ["q-learning"]\n[sweep]\n"q-learning.epsilon" = [{grid}]\n"q-learning.step_size" = [{grid}]\n'
+    )
+    start = time.perf_counter()
+    code = main(["run", str(toml), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and f"1,000,000 points, more than {MAX_SWEEP_POINTS:,}" in err[0]
+    assert time.perf_counter() - start < 10

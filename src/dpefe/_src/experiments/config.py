@@ -408,7 +408,19 @@ def _check_sweep(sweep: object, agents: tuple[str, ...]) -> dict[str, tuple[Any,
         for v in values:
             _check_value(f"sweep.{key}", v)
         out[str(key)] = tuple(values)
+    for agent in agents:
+        points = math.prod(len(v) for k, v in out.items() if k.partition(".")[0] == agent)
+        if points > MAX_SWEEP_POINTS:
+            raise ConfigError(
+                "sweep",
+                f"{agent} sweeps {points:,} points, more than {MAX_SWEEP_POINTS:,} (each a unit of its own, run for "
+                "every seed and stored); split the sweep into experiments",
+            )
     return out
+
+
+#: The most points one agent's sweep may have: each is a unit, registered in the store and run for every seed.
+MAX_SWEEP_POINTS = 10_000
 
 
 def _check_value(field_name: str, value: object) -> None:
