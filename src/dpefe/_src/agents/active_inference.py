@@ -92,8 +92,9 @@ class ActiveInferenceConfig(AgentConfig):
             follows a terminal state. Default False, Algorithm 1 as in the paper (``build_agent`` sets it for
             tasks other than the mazes).
         learn_timeout: learn the transition of a step that times out (truncated without terminating), as of
-            any other (default True). False: the published loop's, which stops at its time-out without handing
-            the last observation to the agent, so that step is neither perceived nor learned.
+            any other (default True). False: as the published loop, which stops at its time-out without handing
+            the last observation to the agent: that step adds no count (the belief still follows it, and the
+            episode ends there).
     """
 
     learning_rate: float = 1.0
