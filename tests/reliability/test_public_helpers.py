@@ -254,3 +254,11 @@ def test_sparse_input_is_checked_as_dense_input_is(case):
     make, field = SPARSE[case]
     A_, B_ = make(sp)
     assert_refused(lambda: dpefe.GenerativeModel.create(A_, B_), field)
+
+
+def test_kl_divergence_sums_over_the_same_axis_of_p_and_q():
+    q = np.stack([np.full(3, 1 / 3), [0.2, 0.3, 0.5], [0.5, 0.25, 0.25]])
+    np.testing.assert_allclose(dpefe.kl_divergence(P3, q), [maths.kl_divergence(P3, row) for row in q])
+    uniform = np.full((3, 3), 1 / 3)  # distributions along both axes
+    assert_refused(lambda: dpefe.kl_divergence(P3, uniform, axis=0), "axis")  # axis 0 of p is axis 1 of q
+    assert_refused(lambda: dpefe.first_action_marginal([[0], [1, 1]], [0.5, 0.5], 2), "policies")

@@ -313,3 +313,10 @@ def test_a_sweep_too_large_to_run_is_refused_at_once(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and f"1,000,000 points, more than {MAX_SWEEP_POINTS:,}" in err[0]
     assert time.perf_counter() - start < 10
+
+
+@pytest.mark.parametrize("target", [".", "/", ""])
+def test_an_export_to_a_name_that_is_no_file_is_one_line(store, capsys, target):
+    assert main(["export", str(store.path.parent), "--csv", target]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dpefe: error: csv: ")

@@ -32,6 +32,8 @@ def _feed(h: Any, obj: Any) -> None:
     if obj is None or isinstance(obj, (bool, int, float, str, np.generic)):
         h.update(f"{type(obj).__name__}:{obj!r};".encode())
     elif isinstance(obj, np.ndarray):
+        if obj.dtype.hasobject:
+            raise TypeError("no content digest for an array of Python objects")
         h.update(f"ndarray:{obj.dtype.str}:{obj.shape};".encode())
         h.update(np.ascontiguousarray(obj).tobytes())
     elif sp.issparse(obj):
@@ -57,8 +59,9 @@ def _feed(h: Any, obj: Any) -> None:
             _feed(h, getattr(obj, f.name))
     elif hasattr(type(obj), "__slots__"):
         h.update(f"{type(obj).__name__};".encode())
-        for name in type(obj).__slots__:
-            _feed(h, name)
-            _feed(h, getattr(obj, name, None))
+        for cls in type(obj).__mro__:
+            for name in getattr(cls, "__slots__", ()):
+                _feed(h, name)
+                _feed(h, getattr(obj, name, None))
     else:
         raise TypeError(f"no content digest for a {type(obj).__name__}")

@@ -292,8 +292,6 @@ def _sparse_reals(name: str, m: object) -> sp.csr_array:
 
 
 def _check_sparse_columns(name: str, m: sp.csr_array) -> None:
-    if np.iscomplexobj(m.data):
-        raise ModelError(name, "expected real numbers, got complex values")
     if not np.all(np.isfinite(m.data)):
         raise ModelError(name, "contains NaN or inf; every entry must be a finite number")
     if np.any(m.data < 0):

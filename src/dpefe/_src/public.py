@@ -87,13 +87,16 @@ def kl_divergence(p: object, q: object, axis: int = -1) -> np.ndarray:
     zeros, floored at ``LOG_FLOOR``; :func:`dpefe._src.maths.kl_divergence`)."""
     p_arr, axis_p = _distributions("p", p, axis)
     q_arr, axis_q = _distributions("q", q, axis)
+    if axis_p - p_arr.ndim != axis_q - q_arr.ndim:  # the same axis counted from the end, as broadcasting aligns
+        raise InputError("axis", f"axis {axis} is not the same axis of p {p_arr.shape} and q {q_arr.shape}")
     try:
         shape = np.broadcast_shapes(p_arr.shape, q_arr.shape)
     except ValueError:
         raise InputError("q", f"shape {q_arr.shape} does not broadcast with p's {p_arr.shape}") from None
     if p_arr.shape[axis_p] != q_arr.shape[axis_q]:
         raise InputError("q", f"expected {p_arr.shape[axis_p]} outcomes along axis {axis}, got {q_arr.shape[axis_q]}")
-    return maths.kl_divergence(np.broadcast_to(p_arr, shape), np.broadcast_to(q_arr, shape), axis=axis)
+    last = axis_p - p_arr.ndim
+    return maths.kl_divergence(np.broadcast_to(p_arr, shape), np.broadcast_to(q_arr, shape), axis=last)
 
 
 def log_stable(x: object) -> np.ndarray:
@@ -231,4 +234,8 @@ def first_action_marginal(policies: object, q_pi: object, num_actions: int) -> n
     q, _ = _distributions("q_pi", q_pi, -1)
     if q.ndim != 1:
         raise ModelError("q_pi", f"expected one probability per policy, shape [P], got {q.shape}")
+    try:
+        policies = np.asarray(policies)
+    except ValueError:
+        raise ModelError("policies", "expected an int array [P, T] (one row per policy, all of one length)") from None
     return marginal(policies, q, num_actions)

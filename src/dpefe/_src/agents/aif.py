@@ -113,8 +113,9 @@ class AIFT1Agent(ActiveInferenceAgent):
         (``exp(r)`` with ``r = 1``; not the parameter ``e``) and ``c(o_t) = eta exp(1)``; ``1e-16`` is added to
         ``c`` after every update; ``C = c / sum(c)``; ``c`` starts at ``1/S``; the step that times out an episode
         updates ``c`` but not ``B`` (``learn_timeout=False``: the published loop ends there without the agent's
-        last step). The published runs used ``e`` = 12000 (11x11), 20000-40000 (21x21), 80000 (31x31) and 40000
-        (31x31 with goal change).
+        last step; ``build_agent`` sets it per experiment, as the published scripts do,
+        :func:`~dpefe._src.experiments.agents.reference_learns_timeout`). The published runs used ``e`` = 12000
+        (11x11), 20000-40000 (21x21), 80000 (31x31) and 40000 (31x31 with goal change).
 
         The belief tolerance is 1e-16, the log floor: with a learning rate of 1e10 a belief entry ``q`` teaches
         ``1e10 q`` counts, so entries far below the default 1e-12 still move rarely visited columns

@@ -145,7 +145,8 @@ class DPEFEAgent(ActiveInferenceAgent):
         rate on the 31x31 maze, with the same rows); ``gamma = 1``; ``alpha = 1024``; one plan per
         episode of 79 decisions (the published ``N = 80`` counts time points), then uniformly random actions; the
         step that times out an episode is not learned (``learn_timeout=False``: the published loop ends there
-        without handing the agent its last observation).
+        without handing the agent its last observation; ``build_agent`` sets it per experiment, as the published
+        scripts do, :func:`~dpefe._src.experiments.agents.reference_learns_timeout`).
         """
         S = checks.whole_number("num_states", num_states, low=1)
         U = checks.whole_number("num_actions", num_actions, low=1)

@@ -26,6 +26,14 @@ def _write_csv(path: Path, header: tuple[str, ...], rows) -> None:  # noqa: ANN0
         writer.writerows(rows)
 
 
+def _target(store: ResultsStore, path: str | Path, force: bool) -> Path:
+    """``path`` as a file the export may write: never the store it reads, nor what :func:`refuse_to_replace`
+    refuses."""
+    if str(path) and Path(path).resolve() == store.path.resolve():
+        raise ConfigError("csv", f"{path} is the results store being exported; it is not replaced")
+    return refuse_to_replace(path, field="csv", force=force)
+
+
 def export_csv(
     store: ResultsStore, path: str | Path, *, experiment: str | None = None, force: bool = False
 ) -> tuple[Path, Path]:
@@ -43,14 +51,8 @@ def export_csv(
     from .. import checks
 
     force = checks.flag("force", force)
-    if str(path) == "":
-        raise ConfigError("csv", "expected a file name, got an empty one")
-    path = Path(path)
-    summary_path = path.with_name(f"{path.stem}-summary{path.suffix or '.csv'}")
-    for target in (path, summary_path):
-        if target.resolve() == store.path.resolve():
-            raise ConfigError("csv", f"{target} is the results store being exported; it is not replaced")
-        refuse_to_replace(target, field="csv", force=force)
+    path = _target(store, path, force)  # before its name is taken apart: "" or "." is refused in one line
+    summary_path = _target(store, path.with_name(f"{path.stem}-summary{path.suffix or '.csv'}"), force)
     names = [experiment] if experiment is not None else store.experiments()
     rows = []
     for name in names:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+import stat
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,8 +22,6 @@ def refuse_to_replace(path: str | Path, *, field: str, force: bool = False) -> P
     """``path`` as a target the package may replace, or one :class:`ConfigError` naming ``field``: an empty name,
     a directory, a symlink, a device, a FIFO or a socket is never replaced, and a SQLite database (a results
     store) only with ``force``. A regular file is replaced whole (:func:`replacing`)."""
-    import stat
-
     if str(path) == "":
         raise ConfigError(field, "expected a file name, got an empty one")
     path = Path(path)
@@ -48,20 +47,15 @@ def _is_sqlite(path: Path) -> bool:
         return False
 
 
-def _kinds() -> tuple:
-    import stat
-
-    return (
-        (stat.S_ISLNK, "a symbolic link"),
-        (stat.S_ISDIR, "a directory"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-        (stat.S_ISFIFO, "a FIFO"),
-        (stat.S_ISSOCK, "a socket"),
-    )
-
-
-_KINDS = _kinds()
+#: The kinds of file never replaced, each with its test of a mode.
+_KINDS = (
+    (stat.S_ISLNK, "a symbolic link"),
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+)
 
 
 @contextlib.contextmanager

@@ -133,7 +133,7 @@ def load_model_task(path: str | Path, *, max_steps: int | None = None) -> Task:
         with loaded as data:
             arrays = {k: data[k] for k in data.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-        raise ConfigError("env", f"cannot read the model file {path}: {exc or type(exc).__name__}") from None
+        raise ConfigError("env", f"cannot read the model file {path}: {str(exc) or type(exc).__name__}") from None
     known = {"A", "B", "C", "log_C", "D", "E", "goals", "terminal", "rewards", "max_steps"}
     unknown = sorted(set(arrays) - known)
     if unknown or "A" not in arrays or "B" not in arrays:
