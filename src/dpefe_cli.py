@@ -25,7 +25,13 @@ def main() -> int:
     if caught:
         print("dpefe: interrupted before anything ran", file=sys.stderr)
         return 130
-    return run()
+    try:
+        return run()
+    except BrokenPipeError:  # the reader stopped early (``dpefe run ... | head``): what it read stands
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # and Python's own flush at exit is quiet
+        return 141  # 128 + SIGPIPE, as a shell reports a command that a closed pipe stopped
 
 
 def start_worker(initializer: str, *args: object) -> None:

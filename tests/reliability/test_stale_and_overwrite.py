@@ -320,3 +320,20 @@ def test_an_export_to_a_name_that_is_no_file_is_one_line(store, capsys, target):
     assert main(["export", str(store.path.parent), "--csv", target]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("dpefe: error: csv: ")
+
+
+def test_a_reader_that_stops_early_ends_the_command_quietly(tmp_path):
+    """``dpefe run ... | head``: the summary no longer has a reader; no traceback, status 141 (128 + SIGPIPE), and
+    the runs were stored before the summary was printed."""
+    import subprocess
+    import sys
+
+    argv = ["run", "--agent", "random", "--seeds", "2", "--episodes", "3000", "--set", "max_steps=5"]
+    argv += ["--backend", "serial", "--quiet", "--out", str(tmp_path)]
+    script = "import sys, dpefe_cli; sys.exit(dpefe_cli.main())"
+    process = subprocess.Popen([sys.executable, "-c", script, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    process.stdout.readline()
+    process.stdout.close()  # the reader goes away; the summary of 3000 episodes does not fit in the pipe
+    err = process.stderr.read().decode()
+    assert process.wait(timeout=120) == 141 and err == ""
+    assert len(ResultsStore(tmp_path).episodes()) == 2 * 3000
