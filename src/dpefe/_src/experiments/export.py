@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from ..errors import ConfigError
 from .files import refuse_to_replace, replacing
 from .store import ResultsStore
 from .summary import summarise
@@ -26,14 +25,6 @@ def _write_csv(path: Path, header: tuple[str, ...], rows) -> None:  # noqa: ANN0
         writer.writerows(rows)
 
 
-def _target(store: ResultsStore, path: str | Path, force: bool) -> Path:
-    """``path`` as a file the export may write: never the store it reads, nor what :func:`refuse_to_replace`
-    refuses."""
-    if str(path) and Path(path).resolve() == store.path.resolve():
-        raise ConfigError("csv", f"{path} is the results store being exported; it is not replaced")
-    return refuse_to_replace(path, field="csv", force=force)
-
-
 def export_csv(
     store: ResultsStore, path: str | Path, *, experiment: str | None = None, force: bool = False
 ) -> tuple[Path, Path]:
@@ -51,8 +42,10 @@ def export_csv(
     from .. import checks
 
     force = checks.flag("force", force)
-    path = _target(store, path, force)  # before its name is taken apart: "" or "." is refused in one line
-    summary_path = _target(store, path.with_name(f"{path.stem}-summary{path.suffix or '.csv'}"), force)
+    # Both checked before anything is computed, and the name before it is taken apart ("" or "." is one line).
+    path = refuse_to_replace(path, field="csv", force=force, protect=store.path)
+    summary_path = path.with_name(f"{path.stem}-summary{path.suffix or '.csv'}")
+    refuse_to_replace(summary_path, field="csv", force=force, protect=store.path)
     names = [experiment] if experiment is not None else store.experiments()
     rows = []
     for name in names:
@@ -63,8 +56,7 @@ def export_csv(
                 )
     with replacing(path, field="csv", force=force) as tmp:
         _write_csv(tmp, EPISODE_COLUMNS, store.episodes(experiment))
-        with replacing(
-            summary_path, field="csv", force=force
-        ) as summary_tmp:  # inside: an error names the file that failed
+        # inside: an error names the file that failed
+        with replacing(summary_path, field="csv", force=force) as summary_tmp:
             _write_csv(summary_tmp, SUMMARY_COLUMNS, rows)
     return path, summary_path

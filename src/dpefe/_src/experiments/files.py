@@ -18,13 +18,16 @@ __all__ = ["replacing", "refuse_to_replace", "SQLITE_HEADER"]
 SQLITE_HEADER = b"SQLite format 3\x00"
 
 
-def refuse_to_replace(path: str | Path, *, field: str, force: bool = False) -> Path:
+def refuse_to_replace(path: str | Path, *, field: str, force: bool = False, protect: str | Path | None = None) -> Path:
     """``path`` as a target the package may replace, or one :class:`ConfigError` naming ``field``: an empty name,
-    a directory, a symlink, a device, a FIFO or a socket is never replaced, and a SQLite database (a results
-    store) only with ``force``. A regular file is replaced whole (:func:`replacing`)."""
+    ``protect`` (the results store being read), a directory, a symlink, a device, a FIFO or a socket is never
+    replaced, and a SQLite database (a results store) only with ``force``. A regular file is replaced whole
+    (:func:`replacing`)."""
     if str(path) == "":
         raise ConfigError(field, "expected a file name, got an empty one")
     path = Path(path)
+    if protect is not None and path.resolve() == Path(protect).resolve():
+        raise ConfigError(field, f"{path} is the results store being read; it is not replaced")
     try:
         mode = path.lstat().st_mode
     except FileNotFoundError:

@@ -24,7 +24,6 @@ from typing import Protocol
 
 import numpy as np
 
-from ..errors import ConfigError
 from ..version import __version__
 from .files import refuse_to_replace, replacing
 from .published import CAVEATS, NOT_REPRODUCIBLE, PUBLISHED_SETTINGS, published_scores
@@ -522,12 +521,7 @@ def write_report(
     before as it was) and return it; ``figures`` are the PNG/SVG paths by figure, ``beside`` other stores whose
     claims to set beside this one's (the other preset's). ``path`` may not be the store, a directory, a link, a
     device or a FIFO, nor (without ``force``) a SQLite database: one ``ConfigError``, before anything is written."""
-    if str(path) == "":
-        raise ConfigError("out", "expected a file name, got an empty one")
-    path = Path(path)
-    if path.resolve() == store.path.resolve():
-        raise ConfigError("out", f"{path} is the results store the report reads; it is not replaced")
-    path = refuse_to_replace(path, field="out", force=force)
+    path = refuse_to_replace(path, field="out", force=force, protect=store.path)
     pngs = [p for paths in figures.values() for p in paths if Path(p).suffix == ".png"]
     parts = [
         f"# {title}",
