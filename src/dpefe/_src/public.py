@@ -34,9 +34,11 @@ def _axis(field: str, axis: object, ndim: int) -> int:
 
 def _reals_or_minus_inf(field: str, value: object) -> np.ndarray:
     """A float array of at least one axis of real numbers, each finite or ``-inf``."""
-    raw = np.asarray(value) if _numeric(value) else value
-    checks.real_array(field, np.where(raw == -np.inf, 0.0, raw) if _numeric(value) else raw, ndim=1)
-    return np.asarray(raw, dtype=float)
+    if not _numeric(value):  # strings, complex, booleans, ragged lists: refused in real_array's words
+        return checks.real_array(field, value, ndim=1)
+    raw = np.asarray(value, dtype=float)
+    checks.real_array(field, np.where(raw == -np.inf, 0.0, raw), ndim=1)
+    return raw
 
 
 def _numeric(value: object) -> bool:
