@@ -188,18 +188,17 @@ class ResultsStore:
             ran = db.execute(
                 "SELECT 1 FROM runs WHERE experiment = ? AND status = 'finished' LIMIT 1", (name,)
             ).fetchone()
-            if row is None or (
-                ran is None and _json(row[0], self.path, "experiments") != json.loads(text)
-            ):  # not run yet
+            stored, new = None if row is None else _json(row[0], self.path, "experiments"), json.loads(text)
+            if stored is None or (ran is None and stored != new):  # nothing run under it yet
                 db.execute(
                     "INSERT OR REPLACE INTO experiments (name, config, created) VALUES (?, ?, ?)",
                     (name, text, _now()),
                 )
-            elif _json(row[0], self.path, "experiments") != json.loads(text):
+            elif stored != new:
                 raise ConfigError(
                     "experiment",
-                    f"{name!r} in {self.path} was run with another configuration ("
-                    f"{_differences(json.loads(row[0]), config)}); choose another --name or --out to keep both",
+                    f"{name!r} in {self.path} was run with another configuration ({_differences(stored, new)}); "
+                    "choose another --name or --out to keep both",
                 )
 
     def register_agent(self, experiment: str, agent: str, config: dict) -> None:
@@ -213,16 +212,17 @@ class ResultsStore:
                 "SELECT 1 FROM runs WHERE experiment = ? AND agent = ? AND status = 'finished' LIMIT 1",
                 (experiment, agent),
             ).fetchone()
-            if row is None or (ran is None and _json(row[0], self.path, "agents") != json.loads(text)):  # not run yet
+            stored, new = None if row is None else _json(row[0], self.path, "agents"), json.loads(text)
+            if stored is None or (ran is None and stored != new):  # nothing run by it yet
                 db.execute(
                     "INSERT OR REPLACE INTO agents (experiment, agent, config) VALUES (?, ?, ?)",
                     (experiment, agent, text),
                 )
-            elif _json(row[0], self.path, "agents") != json.loads(text):
+            elif stored != new:
                 raise ConfigError(
                     "agent",
                     f"{agent!r} in experiment {experiment!r} of {self.path} was run with another configuration "
-                    f"({_differences(json.loads(row[0]), config)}); choose another --name or --out to keep both",
+                    f"({_differences(stored, new)}); choose another --name or --out to keep both",
                 )
 
     def experiment_config(self, name: str) -> dict | None:
@@ -473,8 +473,8 @@ def _refuse_foreign(db: sqlite3.Connection, path: Path) -> None:
 
 def _differences(stored: dict, new: dict, prefix: str = "") -> str:
     """The fields in which ``new`` differs from ``stored``, each with both values, as one phrase; a field the
-    stored configuration lacks was not recorded by the dpefe that made it, which so cannot prove the runs equal."""
-    new = json.loads(json.dumps(new, sort_keys=True))
+    stored configuration lacks was not recorded by the dpefe that made it, which so cannot prove the runs equal.
+    Both are as JSON reads them."""
     parts = []
     for key in sorted(set(stored) | set(new)):
         name = f"{prefix}{key}"
