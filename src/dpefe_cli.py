@@ -11,22 +11,34 @@ import sys
 
 
 def main() -> int:
-    """Import the command line and run it; 130 if interrupted while importing.
+    """Import the command line and run it; 130 (Ctrl-C) or 143 (SIGTERM) if stopped while importing.
 
-    A Ctrl-C during the import is held until the import ends: raised inside a compiled extension's initialisation
-    (numpy's), it would surface as an ``ImportError`` rather than as an interrupt.
+    Both signals (where not ignored) are held until the import ends: raised inside a compiled extension's
+    initialisation (numpy's), an interrupt would surface as an ``ImportError``, and SIGTERM's default action would
+    end the process without a word. From the end of the import on, SIGTERM raises ``Terminated``, which the
+    command unwinds as a Ctrl-C.
     """
     caught: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda number, frame: caught.append(number))
+    wanted = [s for s in (signal.SIGINT, signal.SIGTERM) if signal.getsignal(s) is not signal.SIG_IGN]
+    held = {s: signal.signal(s, lambda number, frame: caught.append(number)) for s in wanted}
     try:
         from dpefe._src.cli import main as run
-    finally:
-        signal.signal(signal.SIGINT, previous)
+        from dpefe._src.cli import stopped
+        from dpefe._src.errors import raise_terminated
+    except BaseException:
+        for number, handler in held.items():
+            signal.signal(number, handler)
+        raise
+    if signal.SIGINT in held:
+        signal.signal(signal.SIGINT, held[signal.SIGINT])
+    if signal.SIGTERM in held:  # where it was ignored (``nohup``), it stays ignored
+        signal.signal(signal.SIGTERM, raise_terminated)
     if caught:
-        print("dpefe: interrupted before anything ran", file=sys.stderr)
-        return 130
+        return stopped(caught[0], before=True)
     try:
         return run()
+    except KeyboardInterrupt as exc:  # landed before the command's own handler took over
+        return stopped(exc)
     except BrokenPipeError:  # the reader stopped early (``dpefe run ... | head``): what it read stands
         import os
 
@@ -42,3 +54,7 @@ def start_worker(initializer: str, *args: object) -> None:
 
     module, name = initializer.split(":")
     getattr(importlib.import_module(module), name)(*args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

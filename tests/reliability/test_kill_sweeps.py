@@ -8,6 +8,7 @@ issue's figure is 20) at moments drawn from ``DPEFE_FAULT_SEED`` (default 0).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
 import signal
@@ -57,15 +58,16 @@ def _rows_if_any(path) -> list:
         db.close()
 
 
-def _consistent(path) -> None:
-    """No run is partly written and no episode belongs to a run that is not finished."""
+def _consistent(path, episodes: int = 4) -> None:
+    """No run is partly written (each has ``episodes`` rows) and no episode belongs to a run that is not finished."""
     if not path.exists():
         return
     with sqlite3.connect(path, timeout=30) as db:
         if not db.execute("SELECT 1 FROM sqlite_master WHERE name = 'episodes'").fetchone():
             return
         partial = db.execute(
-            "SELECT agent, seed, COUNT(*) FROM episodes GROUP BY experiment, agent, seed HAVING COUNT(*) != 4"
+            "SELECT agent, seed, COUNT(*) FROM episodes GROUP BY experiment, agent, seed HAVING COUNT(*) != ?",
+            (episodes,),
         ).fetchall()
         orphans = db.execute(
             "SELECT COUNT(*) FROM episodes e WHERE NOT EXISTS (SELECT 1 FROM runs r WHERE r.experiment = e.experiment "
@@ -174,7 +176,121 @@ def test_sigterm_stops_the_command_and_its_workers_in_one_line(tmp_path, sweep):
     assert proc.returncode == 143 and len(err) == 1 and err[0].startswith("dpefe: terminated"), err
     assert time.perf_counter() - sent < 5  # the workers were stopped, not waited for
     assert _wait_gone(family, 10) == set()
-    _consistent(tmp_path / "results.sqlite")
+    _consistent(tmp_path / "results.sqlite", episodes=40)
+
+
+# -------------------------------------------------- SIGTERM and Ctrl-C on every backend, at every stage (issue 23)
+
+CONSOLE_SCRIPT = [sys.executable, "-c", "import sys, dpefe_cli; sys.exit(dpefe_cli.main())"]  # what `dpefe` runs
+STATUS = {signal.SIGTERM: (143, "terminated"), signal.SIGINT: (130, "interrupted")}
+
+
+def _ray_processes() -> set[int]:
+    """Live processes of Ray (its workers, raylet, GCS and agents), from /proc."""
+    found = set()
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as f:
+                    line = f.read()
+            except OSError:
+                continue
+            if (line.startswith(b"ray::") or b"raylet" in line or b"gcs_server" in line) and _running(int(entry)):
+                found.add(int(entry))
+    return found
+
+
+def _stop(tmp_path, toml, backend: str, number: int, when) -> tuple[subprocess.CompletedProcess, set[int]]:
+    """Start the sweep (40 episodes a run) in its own session, wait until ``when(pid)`` holds, send ``number`` to the
+    command, and return its outcome and the Ray processes it left behind."""
+    argv = [*CONSOLE_SCRIPT, *_command(toml, tmp_path, backend)[3:], "--set", "episodes=40"]
+    before = _ray_processes()
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 120
+    while not when(proc.pid) and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None, "the command ended before the signal"
+    proc.send_signal(number)
+    err = proc.communicate(timeout=120)[1]
+    deadline = time.time() + 15
+    while _ray_processes() - before and time.time() < deadline:
+        time.sleep(0.1)
+    return subprocess.CompletedProcess(argv, proc.returncode, "", err), _ray_processes() - before
+
+
+def _runs_in_flight(out):
+    def started(pid: int) -> bool:
+        with contextlib.suppress(sqlite3.Error):
+            db = sqlite3.connect(f"file:{out / 'results.sqlite'}?mode=ro", uri=True, timeout=1)
+            try:
+                return bool(db.execute("SELECT 1 FROM runs WHERE status = 'running' LIMIT 1").fetchone())
+            finally:
+                db.close()
+        return False
+
+    return started
+
+
+@pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("backend", ["serial", "process", "ray"])
+def test_a_signal_while_runs_are_in_flight_ends_in_one_line_and_marks_them_stopped(
+    tmp_path, sweep, backend, number, tally
+):
+    if backend == "ray":
+        pytest.importorskip("ray")
+    toml, _, _ = sweep
+    done, left = _stop(tmp_path, toml, backend, number, _runs_in_flight(tmp_path))
+    status, word = STATUS[number]
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == status and len(lines) == 1 and lines[0].startswith(f"dpefe: {word};"), lines
+    assert left == set(), f"Ray processes left running: {sorted(left)}"
+    _consistent(tmp_path / "results.sqlite", episodes=40)
+    with sqlite3.connect(tmp_path / "results.sqlite") as db:
+        statuses = dict(db.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
+        reasons = {r for (r,) in db.execute("SELECT error FROM runs WHERE status = 'stopped'")}
+    assert "running" not in statuses and statuses.get("stopped", 0) > 0 and reasons == {word}, statuses
+    report = subprocess.run(
+        [sys.executable, "-m", "dpefe", "report", str(tmp_path)], capture_output=True, text=True, timeout=300
+    )
+    assert report.returncode == 0, report.stderr
+    assert f"stopped ({word})" in (tmp_path / "report.md").read_text()
+    tally(f"{signal.Signals(number).name} while runs were in flight, {backend}: one line, runs marked stopped")
+
+
+def _ray_starting(pid: int) -> bool:
+    """The command's Ray instance is being started: its GCS server is up (``ray.init`` has more to do)."""
+    return any(p in _ray_processes() for p in _descendants(pid))
+
+
+@pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_while_ray_starts_ends_in_one_line_and_leaves_no_ray_process(tmp_path, sweep, number, tally):
+    pytest.importorskip("ray")
+    toml, _, _ = sweep
+    done, left = _stop(tmp_path, toml, "ray", number, _ray_starting)
+    status, word = STATUS[number]
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == status and len(lines) == 1 and lines[0].startswith(f"dpefe: {word}"), lines
+    assert left == set(), f"Ray processes left running: {sorted(left)}"
+    tally(f"{signal.Signals(number).name} while Ray was starting: one line, no Ray process left")
+
+
+@pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("moment", [0.05, 0.2, 0.5])
+def test_a_signal_in_the_first_moments_ends_in_one_line(tmp_path, sweep, number, moment, tally):
+    """While the console script imports the package: held until the import ends, then one line."""
+    toml, _, _ = sweep
+    proc = subprocess.Popen(
+        [*CONSOLE_SCRIPT, *_command(toml, tmp_path, "serial")[3:]],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(moment)
+    proc.send_signal(number)
+    lines = proc.communicate(timeout=120)[1].strip().splitlines()
+    status, word = STATUS[number]
+    if proc.returncode == -number:  # sent before the interpreter ran a line of the script: the default action
+        pytest.skip("the signal arrived before Python started")
+    assert proc.returncode == status and len(lines) == 1 and lines[0].startswith(f"dpefe: {word}"), lines
+    tally(f"{signal.Signals(number).name} in the first {moment} s: one line")
 
 
 def test_a_ray_worker_killed_mid_task_is_retried_and_its_runs_written_once(tmp_path, tally):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ExperimentFailed, InputError, Terminated
+from .errors import ExperimentFailed, InputError, raise_terminated, stop_reason
 from .version import __version__
 
 EPILOG = "Run 'dpefe COMMAND --help' for the options of a command."
@@ -428,9 +428,9 @@ def _print_summary(summaries) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dpefe`` console script; returns the exit status."""
-    try:  # a Ctrl-C while the parser is built is an interrupt like any other
-        args = build_parser().parse_args(argv)
+    try:  # a Ctrl-C or SIGTERM while the parser is built is a stop like any other
         with _sigterm_unwinds():
+            args = build_parser().parse_args(argv)
             return args.handler(args)
     except InputError as exc:
         print(f"dpefe: error: {exc}", file=sys.stderr)
@@ -439,23 +439,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"dpefe: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt as exc:
-        how, status = ("terminated", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
-        print(f"dpefe: {how}; finished runs are in the store and the next run resumes from them", file=sys.stderr)
-        return status
+        return stopped(exc)
+
+
+def stopped(how: BaseException | int, *, before: bool = False) -> int:
+    """Print the one line of a command stopped by ``how`` (a ``KeyboardInterrupt`` or the signal's number) and
+    return its exit status: 130 for a Ctrl-C, 143 for SIGTERM (128 + the signal's number)."""
+    what = ("terminated" if how == signal.SIGTERM else "interrupted") if isinstance(how, int) else stop_reason(how)
+    after = " before anything ran" if before else "; finished runs are in the store and the next run resumes from them"
+    print(f"dpefe: {what}{after}", file=sys.stderr)
+    return 128 + (signal.SIGTERM if what == "terminated" else signal.SIGINT)
 
 
 @contextlib.contextmanager
 def _sigterm_unwinds():
-    """Within the block, SIGTERM raises :class:`Terminated` (so workers are stopped as on a Ctrl-C) instead of
-    ending the process at once; outside the main thread, or where SIGTERM is ignored, it changes nothing."""
+    """Within the block, SIGTERM raises :class:`Terminated` instead of ending the process at once; outside the main
+    thread, or where SIGTERM is ignored, it changes nothing."""
     if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) is signal.SIG_IGN:
         yield
         return
-
-    def terminate(number, frame):  # noqa: ANN001
-        raise Terminated
-
-    previous = signal.signal(signal.SIGTERM, terminate)
+    previous = signal.signal(signal.SIGTERM, raise_terminated)
     try:
         yield
     finally:

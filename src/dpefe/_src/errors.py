@@ -6,6 +6,8 @@ Every user mistake (a bad array, an unknown maze, a bad configuration field) rai
 
 from __future__ import annotations
 
+import threading
+
 __all__ = ["InputError", "ModelError", "ConfigError", "IntractableError", "ExperimentFailed", "Terminated"]
 
 
@@ -37,3 +39,20 @@ class ExperimentFailed(RuntimeError):
 class Terminated(KeyboardInterrupt):
     """The command was asked to stop by SIGTERM (``kill``, a job scheduler): it unwinds as a Ctrl-C does, stopping
     its workers, and exits with status 143."""
+
+
+_sigterm_received = threading.Event()
+
+
+def raise_terminated(number: int, frame: object) -> None:
+    """A SIGTERM handler: raise :class:`Terminated`, so that the command unwinds (stopping its workers, marking its
+    runs stopped) as on a Ctrl-C."""
+    _sigterm_received.set()
+    raise Terminated
+
+
+def stop_reason(exc: BaseException) -> str:
+    """``"terminated"`` (SIGTERM) or ``"interrupted"`` (Ctrl-C) for a ``KeyboardInterrupt``. Ray turns a
+    :class:`Terminated` that lands in one of its waits into a plain ``KeyboardInterrupt``; the handler's record
+    keeps what it was."""
+    return "terminated" if isinstance(exc, Terminated) or _sigterm_received.is_set() else "interrupted"

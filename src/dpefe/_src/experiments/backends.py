@@ -15,6 +15,7 @@ import contextlib
 import os
 import queue as queue_module
 import signal
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -280,16 +281,9 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
     except ImportError:
         raise ConfigError("backend", "the ray backend needs Ray: pip install 'dpefe[ray]'") from None
     started_here = not ray.is_initialized()
-    if started_here:
-        options: dict = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
-        if address is None:
-            options["num_cpus"] = workers or default_workers()
-        try:
-            ray.init(address=address, **options)
-        except (ConnectionError, ValueError, RuntimeError) as exc:  # no cluster there, or no client package
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ConfigError("address", f"cannot join the Ray cluster at {address!r}: {first}") from None
     try:
+        if started_here:
+            _start_ray(ray, address, workers)
         queue = Queue()
         task = ray.remote(num_cpus=1, max_retries=3)(_ray_work)  # a worker that dies is retried
         pending = {task.remote(b, queue): b for b in batches}
@@ -306,9 +300,65 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
                     on_result(batch, results)
         _drain(queue, progress, lambda q: q.get_nowait_batch(q.qsize()) or _empty())
         queue.shutdown()
+    except BaseException:
+        if started_here:  # no Ray process outlives a stopped command, and none of their farewells is printed
+            with _stderr_silenced():
+                ray.shutdown()
+        raise
+    if started_here:
+        ray.shutdown()
+
+
+def _start_ray(ray, address: str | None, workers: int | None) -> None:  # noqa: ANN001 - the ray module
+    """``ray.init``, holding a Ctrl-C or SIGTERM that arrives meanwhile until the start has ended, and keeping the
+    command's own SIGTERM handler.
+
+    Stopped half-way, ``ray.init`` leaves agents behind that outlive the command. It replaces the command's SIGTERM
+    handler with one that exits with status 15, and the driver's core worker adds a native one that prints a C++
+    stack and may abort: either skips the command's one line and 143. Both are switched off for this driver only
+    (Ray's workers keep their native handler); where a Ray version lacks the switches, its own handling stands.
+    """
+    options: dict = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+    if address is None:
+        options["num_cpus"] = workers or default_workers()
+    private = getattr(ray, "_private", None)
+    switches = [  # (module, attribute, value while ray.init runs)
+        (module, name, value)
+        for module, name, value in (
+            (getattr(private, "utils", None), "set_sigterm_handler", lambda handler: None),
+            (getattr(private, "ray_constants", None), "RAY_DISABLE_FAILURE_SIGNAL_HANDLER", True),
+        )
+        if hasattr(module, name)
+    ]
+    saved = [getattr(module, name) for module, name, _ in switches]
+    try:
+        with _interrupt_deferred():
+            for module, name, value in switches:
+                setattr(module, name, value)
+            try:
+                ray.init(address=address, **options)
+            finally:
+                for (module, name, _), value in zip(switches, saved, strict=True):
+                    setattr(module, name, value)
+    except (ConnectionError, ValueError, RuntimeError) as exc:  # no cluster there, or no client package
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ConfigError("address", f"cannot join the Ray cluster at {address!r}: {first}") from None
+
+
+@contextlib.contextmanager
+def _stderr_silenced() -> Iterator[None]:
+    """Send file descriptor 2 to the null device within the block: the C++ logs and thread tracebacks that Ray's
+    processes write there while they are torn down after a stop."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
     finally:
-        if started_here:
-            ray.shutdown()
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def _empty():

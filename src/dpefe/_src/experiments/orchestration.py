@@ -7,7 +7,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from ..errors import ExperimentFailed
+from ..errors import ExperimentFailed, stop_reason
 from .agents import build_agent
 from .backends import Backend, Batch, Progress, default_workers, execute
 from .config import Experiment, Unit
@@ -114,18 +114,25 @@ def run_experiments(
             on_plan(experiment, outcome, sum(len(s) for _, s in todo))
         batches += plan_batches(experiment, todo, backend, workers or default_workers())
     batches.sort(key=_cost, reverse=True)
-    for b in batches:
-        store.mark_running(b.experiment.label, b.unit.label, b.seeds, b.experiment.unit_config(b.unit))
     writer = _Writer(store, {id(e): o for e, o in zip(experiments, outcomes, strict=True)})
-    execute(
-        batches,
-        backend,
-        on_result=writer.result,
-        on_error=writer.error,
-        progress=progress,
-        workers=workers,
-        address=address,
-    )
+    try:
+        for b in batches:
+            store.mark_running(b.experiment.label, b.unit.label, b.seeds, b.experiment.unit_config(b.unit))
+        execute(
+            batches,
+            backend,
+            on_result=writer.result,
+            on_error=writer.error,
+            progress=progress,
+            workers=workers,
+            address=address,
+        )
+    except KeyboardInterrupt as exc:  # a Ctrl-C or a SIGTERM: the runs in flight are marked for what they are
+        store.mark_stopped(
+            ((b.experiment.label, b.unit.label, s) for b in batches if id(b) not in writer.ended for s in b.seeds),
+            stop_reason(exc),
+        )
+        raise
     if writer.failures:
         raise ExperimentFailed(f"{len(writer.failures)} batch(es) failed, first: {writer.failures[0]}")
     return outcomes
@@ -136,6 +143,7 @@ class _Writer:
 
     def __init__(self, store: ResultsStore, outcomes: dict[int, Outcome]) -> None:
         self.store, self.outcomes, self.failures = store, outcomes, []
+        self.ended: set[int] = set()  # the ids of the batches written or marked failed
 
     def result(self, batch: Batch, results: list[RunResult]) -> None:
         exp = batch.experiment
@@ -145,10 +153,12 @@ class _Writer:
                 config=exp.unit_config(batch.unit), steps=r.steps, preferences=r.preferences,
             )  # fmt: skip
         self.outcomes[id(exp)].made.setdefault(batch.unit.label, []).extend(results)
+        self.ended.add(id(batch))
 
     def error(self, batch: Batch, exc: BaseException) -> None:
         message = f"{type(exc).__name__}: {exc}".splitlines()[0]
         self.store.mark_failed(batch.experiment.label, batch.unit.label, batch.seeds, message)
+        self.ended.add(id(batch))
         self.failures.append(f"{batch.experiment.label} {batch.unit.label} seeds {batch.seeds[0]}..: {message}")
 
 

@@ -437,14 +437,15 @@ def _rate(steps: int, seconds: float) -> str:
 
 
 def unfinished_section(store: ResultsStore) -> list[str]:
-    """The units with runs not finished: started and never finished (in flight, or stopped by a kill) or failed,
+    """The units with runs not finished: started and never finished (in flight, or killed), stopped, or failed,
     and registered units with no run at all; their scores are left out of every table and claim."""
     counts: dict[tuple[str, str], dict[str, int]] = {}
     errors: dict[tuple[str, str], str] = {}
     for r in store.runs():
         key = (r["experiment"], r["agent"])
-        counts.setdefault(key, {}).setdefault(r["status"], 0)
-        counts[key][r["status"]] += 1
+        status = f"stopped ({r['error']})" if r["status"] == "stopped" and r.get("error") else r["status"]
+        counts.setdefault(key, {}).setdefault(status, 0)
+        counts[key][status] += 1
         if r["status"] == "failed" and r.get("error"):
             errors.setdefault(key, str(r["error"]).splitlines()[0][:200])
     for name in store.experiments():
@@ -452,7 +453,7 @@ def unfinished_section(store: ResultsStore) -> list[str]:
             counts.setdefault((name, agent), {})
     lines = []
     for key, by in counts.items():
-        if by.get("running") or by.get("failed") or not by:
+        if set(by) != {"finished"}:
             what = ", ".join(f"{n} {status}" for status, n in sorted(by.items())) or "no run started"
             why = f"; first error: {errors[key]}" if key in errors else ""
             lines.append(f"- {key[0]} {key[1]}: {what}{why}")
@@ -460,7 +461,8 @@ def unfinished_section(store: ResultsStore) -> list[str]:
         return []
     note = (
         "These units have runs that did not finish: `running` ones were started and never finished (in flight, or "
-        "stopped by a kill), `failed` ones raised. Their scores are not in any table or claim; running the same "
+        "killed outright), `stopped` ones were interrupted (Ctrl-C) or terminated (SIGTERM), `failed` ones raised. "
+        "Their scores are not in any table or claim; running the same "
         "command again resumes them."
     )
     return ["## Unfinished runs", "", note, "", *lines, ""]

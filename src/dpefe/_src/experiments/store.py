@@ -12,8 +12,9 @@ Tables:
 - ``runs(experiment, agent, seed, status, version, config, episodes, steps, seconds, started, finished, error)``:
   one row per run (one unit, one seed): ``status`` is ``running`` from when the run is handed to a worker,
   ``finished`` once its episodes are in (the episodes and this change are one transaction, so a store never holds
-  part of a run), or ``failed`` (with ``error``); ``config`` is the unit's resolved configuration (JSON) and
-  ``version`` the package's. An interrupted experiment resumes from the runs it finished;
+  part of a run), ``failed`` (with ``error``), or ``stopped`` (the command was interrupted or terminated first;
+  ``error`` says which; a run killed outright stays ``running``); ``config`` is the unit's resolved configuration
+  (JSON) and ``version`` the package's. An interrupted experiment resumes from the runs it finished;
 - ``preferences(experiment, agent, seed, C)``: a run's final preference ``C`` (float64 bytes), for the
   experiments that keep it;
 - ``timings(experiment, planner, axis, x, seconds)``: planner timings of the complexity measurement.
@@ -262,6 +263,16 @@ class ResultsStore:
                 "UPDATE runs SET status = 'failed', error = ? WHERE experiment = ? AND agent = ? AND seed = ? "
                 "AND status != 'finished'",
                 [(error, experiment, agent, int(s)) for s in seeds],
+            )
+
+    def mark_stopped(self, runs: Iterable[tuple[str, str, int]], how: str) -> None:
+        """Record that the runs ``(experiment, agent, seed)``, still ``running``, were stopped by the command's
+        ``how`` ("interrupted", "terminated"): status ``stopped``, run again on resuming."""
+        with self._connect() as db:
+            db.executemany(
+                "UPDATE runs SET status = 'stopped', error = ? WHERE experiment = ? AND agent = ? AND seed = ? "
+                "AND status = 'running'",
+                [(how, e, a, int(s)) for e, a, s in runs],
             )
 
     def runs(self, experiment: str | None = None) -> list[dict]:
