@@ -38,6 +38,8 @@ CATEGORIES = {
     "test_public_helpers.py": "bad inputs refused in one line",
     "test_stale_and_overwrite.py": "stale results and outputs that must not be replaced",
     "test_belief_tolerance.py": "learning faults",
+    "test_trust_cases.py": "bad inputs refused in one line",
+    "test_trust_commands.py": "store and command-line faults",
 }
 _TALLY_KEY = pytest.StashKey[dict]()
 
@@ -58,11 +60,40 @@ def tally(request):
     return add
 
 
+#: The categories of trust cases (issue 23): what must never happen silently. A case is marked
+#: ``@pytest.mark.case(CATEGORY, via)`` with ``via`` "python" (the library) or "cli" (the command line).
+TRUST = {
+    "stale": "stale results returned as new",
+    "overwrite": "outputs that destroy what they overwrite",
+    "one line": "tracebacks where one line is promised",
+    "helpers": "public helpers with no checks",
+    "flags": "flags that accept anything",
+    "sparse": "sparse input checked less than dense",
+    "valid": "valid options refused",
+    "bounds": "work without bound or answer",
+    "signals": "signals on every backend",
+}
+_TRUST_KEY = pytest.StashKey[dict]()
+
+
+def trust(category: str, via: str = "python"):
+    """The marker of a trust case: ``category`` a key of :data:`TRUST`, ``via`` "python" or "cli"."""
+    assert category in TRUST and via in ("python", "cli"), (category, via)
+    return pytest.mark.case(category, via)
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
     report = (yield).get_result()
+    if not (report.when == "call" or (report.when == "setup" and not report.passed)):
+        return
+    marker = item.get_closest_marker("case")
+    if marker is not None:
+        category, via = marker.args
+        counts = item.config.stash.setdefault(_TRUST_KEY, {}).setdefault(TRUST[category], {})
+        counts[(via, report.outcome)] = counts.get((via, report.outcome), 0) + 1
     category = CATEGORIES.get(item.path.name)
-    if category is None or not (report.when == "call" or (report.when == "setup" and not report.passed)):
+    if category is None:
         return
     counts = _totals(item.config).setdefault(category, {})
     key = f"cases {report.outcome}"
@@ -70,6 +101,19 @@ def pytest_runtest_makereport(item, call):
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
+    trust = config.stash.get(_TRUST_KEY, {})
+    if trust:
+        terminalreporter.section("trust cases (issue 23): per category, from Python and from the command line")
+        grand: dict = {}
+        for category in TRUST.values():
+            counts = trust.get(category, {})
+            if counts:
+                cells = ", ".join(f"{via} {outcome} {n}" for (via, outcome), n in sorted(counts.items()))
+                terminalreporter.write_line(f"{category}: {cells}")
+            for key, n in counts.items():
+                grand[key] = grand.get(key, 0) + n
+        cells = ", ".join(f"{via} {outcome} {n}" for (via, outcome), n in sorted(grand.items()))
+        terminalreporter.write_line(f"all trust cases: {cells}")
     totals = _totals(config)
     if not totals:
         return

@@ -19,6 +19,8 @@ import time
 
 import pytest
 
+from .conftest import trust
+
 SWEEP = """
 env = "maze-11x11"
 stochastic = true
@@ -231,6 +233,7 @@ def _runs_in_flight(out):
     return started
 
 
+@trust("signals", "cli")
 @pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 @pytest.mark.parametrize("backend", ["serial", "process", "ray"])
 def test_a_signal_while_runs_are_in_flight_ends_in_one_line_and_marks_them_stopped(
@@ -262,6 +265,7 @@ def _ray_starting(pid: int) -> bool:
     return any(p in _ray_processes() for p in _descendants(pid))
 
 
+@trust("signals", "cli")
 @pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_a_signal_while_ray_starts_ends_in_one_line_and_leaves_no_ray_process(tmp_path, sweep, number, tally):
     pytest.importorskip("ray")
@@ -274,6 +278,7 @@ def test_a_signal_while_ray_starts_ends_in_one_line_and_leaves_no_ray_process(tm
     tally(f"{signal.Signals(number).name} while Ray was starting: one line, no Ray process left")
 
 
+@trust("signals", "cli")
 @pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 @pytest.mark.parametrize("moment", [0.05, 0.2, 0.5])
 def test_a_signal_in_the_first_moments_ends_in_one_line(tmp_path, sweep, number, moment, tally):

@@ -10,7 +10,7 @@ import pytest
 import dpefe
 from dpefe._src import inference, learning, maths
 
-from .conftest import assert_refused
+from .conftest import assert_refused, trust
 
 P3 = np.array([0.2, 0.3, 0.5])
 A = np.array([[0.9, 0.2], [0.1, 0.8]])
@@ -150,12 +150,14 @@ def _read_only():
     return c
 
 
+@trust("helpers", "python")
 @pytest.mark.parametrize("case", list(BAD))
 def test_a_public_helper_refuses_bad_input_in_one_line_naming_it(case):
     call, field = BAD[case]
     assert_refused(call, field)
 
 
+@trust("helpers", "python")
 def test_on_good_input_each_helper_returns_what_the_unchecked_one_returns():
     x = np.array([[0.0, -np.inf, 2.0], [1.0, 1.0, 1.0]])
     np.testing.assert_array_equal(dpefe.softmax(x), maths.softmax(x))
@@ -193,6 +195,7 @@ FLAGS = {
 }
 
 
+@trust("flags", "python")
 @pytest.mark.parametrize("value", ["no", "yes", None, 0, 1, "True"])
 @pytest.mark.parametrize("flag", list(FLAGS))
 def test_one_flag_rule_everywhere_booleans_are_bool(flag, value):
@@ -202,6 +205,7 @@ def test_one_flag_rule_everywhere_booleans_are_bool(flag, value):
         call(taken)
 
 
+@trust("bounds", "python")
 @pytest.mark.parametrize("episodes", [0, -1, 1.5, "2", None, True])
 def test_run_seeds_refuses_a_number_of_episodes_that_is_not_a_whole_number_above_0(episodes):
     from dpefe._src.experiments.agents import build_agent
@@ -217,6 +221,7 @@ def test_run_seeds_refuses_a_number_of_episodes_that_is_not_a_whole_number_above
     )
 
 
+@trust("bounds", "python")
 def test_unpruned_si_refuses_a_tree_too_large_to_build_in_time_unless_forced(monkeypatch):
     from dpefe._src.planning import sophisticated
 
@@ -247,6 +252,7 @@ SPARSE = {
 }
 
 
+@trust("sparse", "python")
 @pytest.mark.parametrize("case", list(SPARSE))
 def test_sparse_input_is_checked_as_dense_input_is(case):
     import scipy.sparse as sp
@@ -256,6 +262,7 @@ def test_sparse_input_is_checked_as_dense_input_is(case):
     assert_refused(lambda: dpefe.GenerativeModel.create(A_, B_), field)
 
 
+@trust("helpers", "python")
 def test_kl_divergence_sums_over_the_same_axis_of_p_and_q():
     q = np.stack([np.full(3, 1 / 3), [0.2, 0.3, 0.5], [0.5, 0.25, 0.25]])
     np.testing.assert_allclose(dpefe.kl_divergence(P3, q), [maths.kl_divergence(P3, row) for row in q])

@@ -17,6 +17,8 @@ from dpefe._src.experiments.export import export_csv
 from dpefe._src.experiments.report import write_report
 from dpefe._src.experiments.store import ResultsStore
 
+from .conftest import trust
+
 QUICK = ["--seeds", "2", "--episodes", "2", "--backend", "serial", "--quiet"]
 
 
@@ -53,6 +55,7 @@ def refused(code, err, *fields):
     )
 
 
+@trust("stale", "cli")
 def test_a_maze_rerun_with_another_step_penalty_or_agent_option_is_refused(tmp_path, capsys):
     out = tmp_path / "maze"
     base = ["--agent", "random,q-learning", "--set", "max_steps=50"]
@@ -65,6 +68,7 @@ def test_a_maze_rerun_with_another_step_penalty_or_agent_option_is_refused(tmp_p
     assert code == 0 and "2 seeds" in text
 
 
+@trust("stale", "cli")
 def test_a_tmaze_rerun_with_another_validity_is_refused(tmp_path, capsys):
     out = tmp_path / "tmaze"
     assert run(capsys, out, "--env", "tmaze", "--env-option", "validity=0.5", "--agent", "random")[0] == 0
@@ -72,6 +76,7 @@ def test_a_tmaze_rerun_with_another_validity_is_refused(tmp_path, capsys):
     assert refused(code, err, "options.validity: stored 0.5, now 1.0", "content")
 
 
+@trust("stale", "cli")
 def test_a_model_file_edited_in_place_is_a_new_task(tmp_path, capsys):
     path, out = tmp_path / "corridor.npz", tmp_path / "model"
     corridor(path)
@@ -84,6 +89,7 @@ def test_a_model_file_edited_in_place_is_a_new_task(tmp_path, capsys):
     assert run(capsys, out, *argv)[0] == 0
 
 
+@trust("stale", "cli")
 def test_a_gymnasium_rerun_with_another_option_gets_new_rows_or_a_refusal(tmp_path, capsys):
     out = tmp_path / "gym"
     argv = ["--env", "gym:FrozenLake-v1", "--agent", "random"]
@@ -98,6 +104,7 @@ def test_a_gymnasium_rerun_with_another_option_gets_new_rows_or_a_refusal(tmp_pa
     assert refused(code, err, "options.is_slippery: stored True, now False", "content")
 
 
+@trust("stale", "cli")
 def test_a_store_made_before_the_behaviour_version_cannot_prove_its_runs_equal(tmp_path, capsys):
     out = tmp_path / "old"
     assert run(capsys, out, "--agent", "random", "--set", "max_steps=30")[0] == 0
@@ -137,6 +144,7 @@ def targets(tmp_path, store):
     }
 
 
+@trust("overwrite", "cli")
 @pytest.mark.parametrize(
     "kind",
     ["the store", "another SQLite file", "a directory", "a symlink", "a FIFO", "a character device", "an empty name"],
@@ -161,6 +169,7 @@ def test_export_and_report_refuse_targets_they_must_not_replace(store, tmp_path,
     assert not os.path.islink(path) or kind == "a symlink"
 
 
+@trust("overwrite", "python")
 def test_a_regular_file_is_replaced_whole(store, tmp_path):
     path = tmp_path / "episodes.csv"
     path.write_text("old")
@@ -168,6 +177,7 @@ def test_a_regular_file_is_replaced_whole(store, tmp_path):
     assert path.read_text().startswith("experiment,agent,seed")
 
 
+@trust("one line", "cli")
 def test_a_damaged_store_is_one_line_not_a_traceback(store, tmp_path, capsys):
     broken = tmp_path / "broken"
     broken.mkdir()
@@ -180,6 +190,7 @@ def test_a_damaged_store_is_one_line_not_a_traceback(store, tmp_path, capsys):
         assert len(err) == 1 and err[0].startswith("dpefe: error: ")
 
 
+@trust("one line", "cli")
 def test_a_store_with_damaged_json_is_one_line(store, tmp_path, capsys):
     damaged = tmp_path / "json"
     damaged.mkdir()
@@ -197,6 +208,7 @@ def test_a_store_with_damaged_json_is_one_line(store, tmp_path, capsys):
         assert len(err) == 1 and "damaged configuration" in err[0]
 
 
+@trust("valid", "cli")
 def test_the_exploration_rate_and_the_prior_count_each_have_one_name(tmp_path, capsys):
     from dpefe import paper_task
     from dpefe._src.experiments.agents import build_agent
@@ -241,6 +253,7 @@ def _model_files(tmp_path):
     return files
 
 
+@trust("one line", "cli")
 @pytest.mark.parametrize("kind", ["empty", "truncated", "bad CRC", "a plain .npy", "0 states", "fractional max_steps"])
 def test_a_model_file_that_cannot_be_a_task_is_one_line(tmp_path, capsys, kind):
     path, words = _model_files(tmp_path)[kind]
@@ -248,6 +261,7 @@ def test_a_model_file_that_cannot_be_a_task_is_one_line(tmp_path, capsys, kind):
     assert code == 2 and len(err.splitlines()) == 1 and words in err and err.startswith("dpefe: error: ")
 
 
+@trust("one line", "python")
 @pytest.mark.parametrize(
     "call, words",
     [
@@ -267,6 +281,7 @@ def test_degenerate_models_priors_and_time_outs_are_refused_by_name(call, words)
     assert "\n" not in str(err.value)
 
 
+@trust("one line", "python")
 def test_a_horizon_whose_plans_cannot_fit_is_intractable_with_the_bytes():
     from dpefe import IntractableError, dp_efe
 
@@ -275,6 +290,7 @@ def test_a_horizon_whose_plans_cannot_fit_is_intractable_with_the_bytes():
         dp_efe(np.eye(3), B, np.full(3, 1 / 3), 10**9)
 
 
+@trust("one line", "cli")
 def test_a_gymnasium_option_the_environment_cannot_build_from_is_one_line(tmp_path, capsys):
     code, _, err = run(capsys, tmp_path, "--env", "gym:FrozenLake-v1", "--env-option", "map_name=9x9")
     assert (
@@ -283,21 +299,37 @@ def test_a_gymnasium_option_the_environment_cannot_build_from_is_one_line(tmp_pa
     )
 
 
-def test_a_ray_address_that_cannot_be_joined_is_one_line(tmp_path, capsys):
-    pytest.importorskip("ray")
-    try:
-        import grpc  # noqa: F401 - Ray's client needs it; without it, ray:// cannot be joined
-    except ImportError:
-        address = "ray://127.0.0.1:10001"
-    else:
-        pytest.skip("Ray's client is installed; joining an absent ray:// cluster would wait for its time-out")
+@trust("one line", "cli")
+@pytest.mark.parametrize(
+    "address, words",
+    [
+        ("127.0.0.1:1", "cannot reach the Ray cluster at '127.0.0.1:1': Connection refused"),
+        ("ray://127.0.0.1:1", "cannot reach the Ray cluster at 'ray://127.0.0.1:1': Connection refused"),
+        ("localhost:port", "expected HOST:PORT with a port number, got 'localhost:port'"),
+        ("no-such-host.invalid:6379", "cannot reach the Ray cluster at 'no-such-host.invalid:6379'"),
+    ],
+)
+def test_a_ray_address_that_cannot_be_joined_is_one_line_before_anything_is_stored(tmp_path, capsys, address, words):
+    """Where nothing answers, Ray would retry for minutes; the address is tried first, before the store is made."""
     argv = ["run", "--agent", "random", "--seeds", "1", "--episodes", "1", "--quiet", "--out", str(tmp_path)]
     code = main([*argv, "--backend", "ray", "--address", address])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and len(err.splitlines()) == 1
-    assert err.startswith(f"dpefe: error: address: cannot join the Ray cluster at '{address}'")
+    assert code == 2 and len(err.splitlines()) == 1 and err.startswith(f"dpefe: error: address: {words}"), err
+    assert not (tmp_path / "results.sqlite").exists()
 
 
+@trust("one line", "cli")
+def test_no_cluster_at_auto_is_one_line_and_leaves_no_run_marked_running(tmp_path, capsys):
+    pytest.importorskip("ray")
+    argv = ["run", "--agent", "random", "--seeds", "2", "--episodes", "1", "--quiet", "--out", str(tmp_path)]
+    code = main([*argv, "--backend", "ray", "--address", "auto"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "cannot join the Ray cluster at 'auto'" in err, err
+    runs = ResultsStore(tmp_path).runs()
+    assert {r["status"] for r in runs} == {"stopped"} and all("cannot join" in r["error"] for r in runs)
+
+
+@trust("bounds", "cli")
 def test_a_sweep_too_large_to_run_is_refused_at_once(tmp_path, capsys):
     import time
 
@@ -315,6 +347,7 @@ def test_a_sweep_too_large_to_run_is_refused_at_once(tmp_path, capsys):
     assert time.perf_counter() - start < 10
 
 
+@trust("overwrite", "cli")
 @pytest.mark.parametrize("target", [".", "/", ""])
 def test_an_export_to_a_name_that_is_no_file_is_one_line(store, capsys, target):
     assert main(["export", str(store.path.parent), "--csv", target]) == 2
@@ -322,6 +355,7 @@ def test_an_export_to_a_name_that_is_no_file_is_one_line(store, capsys, target):
     assert len(err) == 1 and err[0].startswith("dpefe: error: csv: ")
 
 
+@trust("one line", "cli")
 def test_a_reader_that_stops_early_ends_the_command_quietly(tmp_path):
     """``dpefe run ... | head``: the summary no longer has a reader; no traceback, status 141 (128 + SIGPIPE), and
     the runs were stored before the summary was printed."""

@@ -14,6 +14,7 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -53,8 +54,23 @@ def _whole_number(low: int):
 _positive, _non_negative = _whole_number(1), _whole_number(0)
 
 
+def _directory(text: str) -> str:
+    """An argparse type: a directory's name, not empty (the empty name would be the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a directory, got an empty name")
+    return text
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the command, the error and where to find the usage), where
+    argparse prints the whole usage first; exit status 2 as argparse's."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dpefe",
         description="Active-inference agents in discrete (PO)MDPs with fast planning (DPEFE), "
         "their RL baselines and the grid worlds of 'On efficient computation in active inference'.",
@@ -77,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write every episode of DIR/results.sqlite to FILE and a per-episode summary (mean score, "
         "its standard error, mean steps, goal rate over seeds) to FILE's stem + '-summary.csv'.",
     )
-    export.add_argument("store", metavar="DIR", help="the directory holding results.sqlite")
+    export.add_argument("store", type=_directory, metavar="DIR", help="the directory holding results.sqlite")
     export.add_argument("--csv", required=True, metavar="FILE", help="the episodes' CSV file")
     export.add_argument("--experiment", default=None, metavar="NAME", help="only this experiment")
     export.add_argument("--force", action="store_true", help="replace a SQLite file at --csv (never the store)")
@@ -89,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
         "write DIR/report.md: the paper's claims on its scores (beside the published code's and those of any "
         "--beside store), our scores against the published, the costs and the settings.",
     )
-    report.add_argument("store", metavar="DIR", help="the directory holding results.sqlite")
+    report.add_argument("store", type=_directory, metavar="DIR", help="the directory holding results.sqlite")
     _add_beside(report)
     report.set_defaults(handler=_report)
     bench = commands.add_parser(
@@ -159,7 +175,9 @@ def _add_run(commands) -> None:
     run.add_argument("--depth", type=_non_negative, default=None, metavar="K",
                      help="si-dpefe: depth of the tree search before the DPEFE leaves (default 2)")  # fmt: skip
     run.add_argument("--batch-size", type=_positive, default=None, metavar="K", help="runs stepped together")
-    run.add_argument("--out", default="runs", metavar="DIR", help="where results.sqlite is kept (default: runs)")
+    run.add_argument(
+        "--out", default="runs", type=_directory, metavar="DIR", help="where results.sqlite is kept (default: runs)"
+    )
     run.add_argument("--name", default=None, help="experiment name in the store (default: from the task)")
     _add_backend(run)
     run.set_defaults(handler=_run)
@@ -176,7 +194,7 @@ def _add_reproduce(commands) -> None:
     reproduce.add_argument("--quick", action="store_true", help="a few seeds and episodes per experiment")
     reproduce.add_argument("--preset", default="paper", choices=("paper", "reference"),
                            help="the paper's agents with this package's defaults, or the published code's")  # fmt: skip
-    reproduce.add_argument("--out", default=None, metavar="DIR",
+    reproduce.add_argument("--out", default=None, type=_directory, metavar="DIR",
                            help="output directory (default: reproduction, or reproduction-quick)")  # fmt: skip
     _add_beside(reproduce)
     _add_backend(reproduce)
@@ -184,7 +202,7 @@ def _add_reproduce(commands) -> None:
 
 
 def _add_beside(parser) -> None:  # noqa: ANN001
-    parser.add_argument("--beside", action="append", default=[], metavar="DIR",
+    parser.add_argument("--beside", action="append", default=[], type=_directory, metavar="DIR",
                         help="another store (e.g. the other preset's reproduction) whose claims the report sets "
                         "beside this one's; may be given more than once")  # fmt: skip
 
@@ -290,6 +308,7 @@ class _Bar:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from .experiments.backends import check_backend
     from .experiments.orchestration import check_units, run_experiment
     from .experiments.store import ResultsStore
     from .experiments.summary import summarise
@@ -297,6 +316,7 @@ def _run(args: argparse.Namespace) -> int:
     experiments = _experiments_of(args)
     for experiment in experiments:
         check_units(experiment)  # every option checked before the store is created or written
+    check_backend(args.backend, args.workers, args.address)
     store = ResultsStore(Path(args.out))
     start = time.perf_counter()
     for experiment in experiments:
@@ -333,10 +353,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    from .experiments.backends import check_backend
     from .experiments.reproduction import reproduce
 
     out = Path(args.out or ("reproduction-quick" if args.quick else "reproduction"))
     beside = [_existing_store(d) for d in args.beside]
+    check_backend(args.backend, args.workers, args.address)
     bar = _Bar(args.quiet)
     start = time.perf_counter()
 

@@ -130,7 +130,7 @@ class GymTask:
             self.table = None if P is None else dynamics_table(P, self.num_states, self.num_actions)
         finally:
             env.close()
-        steps = max_steps or spec_steps or DEFAULT_MAX_STEPS
+        steps = max_steps if max_steps is not None else spec_steps or DEFAULT_MAX_STEPS
         self.max_steps = checks.whole_number("max_steps", steps, low=1, high=10**9)
         self._initial = None if initial is None else np.asarray(initial, dtype=float) / np.sum(initial)
         self.name = "gym:" + self.env_id + "".join(f"-{k}={v}" for k, v in sorted(options.items()))
@@ -145,9 +145,15 @@ class GymTask:
         kwargs = dict(self.make_options)
         if max_steps is not None:
             kwargs["max_episode_steps"] = max_steps
+        wrapped = "dpefe/" + self.env_id
+        env_id = wrapped if wrapped in gymnasium.registry else self.env_id
         try:
-            wrapped = "dpefe/" + self.env_id
-            return gymnasium.make(wrapped if wrapped in gymnasium.registry else self.env_id, **kwargs)
+            spec = gymnasium.spec(env_id)
+        except gymnasium.error.Error as exc:
+            raise ConfigError("env", f"gym:{self.env_id}: {str(exc).splitlines()[0]}") from None
+        _check_flags(spec, self.make_options)
+        try:
+            return gymnasium.make(env_id, **kwargs)
         except gymnasium.error.Error as exc:
             raise ConfigError("env", f"gym:{self.env_id}: {str(exc).splitlines()[0]}") from None
         except TypeError as exc:
@@ -216,12 +222,30 @@ class GymTask:
         }
 
 
+def _check_flags(spec, options: Mapping[str, Any]) -> None:  # noqa: ANN001 - a gymnasium EnvSpec
+    """Refuse a non-boolean value for an option whose default is a boolean (``is_slippery=maybe`` would be taken
+    as true): the default is the spec's, else the environment constructor's."""
+    import inspect
+
+    from gymnasium.envs.registration import load_env_creator
+
+    try:
+        creator = spec.entry_point if callable(spec.entry_point) else load_env_creator(spec.entry_point)
+        parameters = inspect.signature(creator).parameters
+    except (ImportError, AttributeError, ValueError, TypeError):  # no signature to read: gymnasium judges the rest
+        parameters = {}
+    for key, value in options.items():
+        default = spec.kwargs.get(key, getattr(parameters.get(key), "default", None))
+        if isinstance(default, bool):
+            checks.flag(f"env_options.{key}", value)
+
+
 def _discrete_spaces(env_id: str, env) -> tuple[int, int]:  # noqa: ANN001
     from gymnasium import spaces
 
-    for name, space in (("observation", env.observation_space), ("action", env.action_space)):
+    for name, space in (("an observation", env.observation_space), ("an action", env.action_space)):
         if not isinstance(space, spaces.Discrete) or int(space.start) != 0:
-            raise ConfigError("env", f"gym:{env_id} has a {name} space {space}; dpefe needs Discrete(n) spaces")
+            raise ConfigError("env", f"gym:{env_id} has {name} space {space}; dpefe needs Discrete(n) spaces")
     return int(env.observation_space.n), int(env.action_space.n)
 
 

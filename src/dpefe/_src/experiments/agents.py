@@ -102,7 +102,8 @@ def build_agent(
         model: ``"true"`` or ``"learned"`` (None: the task's ``default_model``).
         options: the agent's settings (e.g. ``horizon=40``, or ``epsilon=0.2``, the exploration rate of Q-learning
             and Dyna-Q), replacing the preset's; active-inference agents also take ``prior_count``, the flat
-            Dirichlet count of each entry of a learned ``B``.
+            Dirichlet count of each entry of a learned ``B``. An option given as None is left at the preset's
+            value (as an unset ``--horizon`` is).
 
     Raises:
         ConfigError: for an unknown agent or preset, or an option the agent does not take.
@@ -126,7 +127,7 @@ def build_agent(
             raise ConfigError("preset", "the reference preset is the published code's agents on the mazes")
         return _reference(cls, task, runs, options)
     if issubclass(cls, ActiveInferenceAgent):
-        count = options.pop("prior_count", FLAT_PRIOR)
+        count = checks.dirichlet_count("prior_count", options.pop("prior_count", FLAT_PRIOR))
         prior = task.true_model() if kind is ModelKind.TRUE else task.learned_model(count)
         if cls is AIFT1Agent and prior.log_C is not None:  # it learns its preference from the rewards (eq. 36)
             prior = dataclasses.replace(prior, log_C=None)

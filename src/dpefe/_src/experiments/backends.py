@@ -93,6 +93,26 @@ OnResult = Callable[[Batch, list[RunResult]], None]
 OnError = Callable[[Batch, BaseException], None]
 
 
+def check_backend(
+    backend: Backend | str, workers: int | None = None, address: str | None = None
+) -> tuple[Backend, int | None]:
+    """The backend and the number of workers, checked; a Ray address must answer (within 5 s).
+
+    Raises:
+        ConfigError: naming ``backend``, ``workers`` or ``address``.
+    """
+    from .. import checks
+
+    backend = checks.choice("backend", backend, Backend)
+    if workers is not None:
+        workers = checks.whole_number("workers", workers, low=1, high=4096)
+    if address is not None:
+        if backend is not Backend.RAY:
+            raise ConfigError("address", "is an option of the ray backend (--backend ray)")
+        _check_reachable(address)
+    return backend, workers
+
+
 def execute(
     batches: Sequence[Batch],
     backend: Backend | str,
@@ -109,13 +129,7 @@ def execute(
         workers: processes of the ``process`` backend, or CPUs of a local Ray instance (default: all cores).
         address: the Ray cluster to join (``ray`` backend; default: start a local instance).
     """
-    from .. import checks
-
-    backend = checks.choice("backend", backend, Backend)
-    if workers is not None:
-        workers = checks.whole_number("workers", workers, low=1, high=4096)
-    if address is not None and backend is not Backend.RAY:
-        raise ConfigError("address", "is an option of the ray backend (--backend ray)")
+    backend, workers = check_backend(backend, workers, address)
     progress = progress or Progress()
     if backend is Backend.SERIAL or not batches:
         for batch in batches:
@@ -343,6 +357,27 @@ def _start_ray(ray, address: str | None, workers: int | None) -> None:  # noqa: 
     except (ConnectionError, ValueError, RuntimeError) as exc:  # no cluster there, or no client package
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ConfigError("address", f"cannot join the Ray cluster at {address!r}: {first}") from None
+
+
+def _check_reachable(address: str, seconds: float = 5.0) -> None:
+    """Refuse a ``HOST:PORT`` (or ``ray://HOST:PORT``) address where nothing answers within ``seconds``: Ray
+    retries such an address for minutes, printing a warning every few seconds. ``auto`` and other forms are left to
+    Ray."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        parts = urlsplit(address if "://" in address else f"ray://{address}")
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        raise ConfigError("address", f"expected HOST:PORT with a port number, got {address!r}") from None
+    if not host or port is None:
+        return
+    try:
+        socket.create_connection((host, port), timeout=seconds).close()
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise ConfigError("address", f"cannot reach the Ray cluster at {address!r}: {why}") from None
 
 
 @contextlib.contextmanager

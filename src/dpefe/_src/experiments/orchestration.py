@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 from ..errors import ExperimentFailed, stop_reason
 from .agents import build_agent
-from .backends import Backend, Batch, Progress, default_workers, execute
+from .backends import Backend, Batch, Progress, check_backend, default_workers, execute
 from .config import Experiment, Unit
 from .runner import RunResult
 from .store import ResultsStore
@@ -101,9 +101,8 @@ def run_experiments(
         ConfigError: for a bad option (before anything is stored).
         ExperimentFailed: when a batch raised (after every other batch has run and been stored).
     """
-    from .. import checks
 
-    backend = checks.choice("backend", backend, Backend)
+    backend, workers = check_backend(backend, workers, address)
     for experiment in experiments:
         check_units(experiment)
     outcomes, batches = [], []
@@ -127,10 +126,11 @@ def run_experiments(
             workers=workers,
             address=address,
         )
-    except KeyboardInterrupt as exc:  # a Ctrl-C or a SIGTERM: the runs in flight are marked for what they are
+    except BaseException as exc:  # a Ctrl-C, a SIGTERM, a backend that would not start: no run is left running
+        why = stop_reason(exc) if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
         store.mark_stopped(
             ((b.experiment.label, b.unit.label, s) for b in batches if id(b) not in writer.ended for s in b.seeds),
-            stop_reason(exc),
+            why.splitlines()[0] if why.strip() else type(exc).__name__,
         )
         raise
     if writer.failures:
