@@ -1,8 +1,6 @@
-"""The ``dpefe`` console script's entry point, outside the package: a Ctrl-C that lands while ``dpefe`` is still
-importing ends with the same one line and exit status 130 as one that lands later (see ``dpefe._src.cli``).
-
-Also the first code a local pool worker runs (:func:`start_worker`), for the same reason: it imports nothing
-heavy, so the worker ignores a terminal's Ctrl-C before it starts importing ``dpefe``."""
+"""The ``dpefe`` console script's entry point, outside the package: a Ctrl-C or SIGTERM that lands while ``dpefe``
+is still importing ends with the same one line and exit status (130, 143) as one that lands later (see
+``dpefe._src.cli``)."""
 
 from __future__ import annotations
 
@@ -44,16 +42,6 @@ def main() -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # and Python's own flush at exit is quiet
         return 141  # 128 + SIGPIPE, as a shell reports a command that a closed pipe stopped
-
-
-def start_worker(initializer: str, *args: object) -> None:
-    """A pool worker's initialiser: ignore SIGINT (the parent stops the workers), then import the real
-    initialiser ``"module:function"`` and call it with ``args``."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    import importlib
-
-    module, name = initializer.split(":")
-    getattr(importlib.import_module(module), name)(*args)
 
 
 if __name__ == "__main__":

@@ -27,8 +27,9 @@ from ._src.agents.engines import Engine
 from ._src.agents.forward import CAIFAgent, CAIFConfig, SIAgent, SIConfig
 from ._src.agents.protocol import Agent, AgentConfig
 from ._src.agents.si_dpefe import SIDPEFEAgent, SIDPEFEConfig
+from ._src.envs.grid import GridTask, paper_task
 from ._src.envs.maze import MAZE_NAMES, Maze, load_maze
-from ._src.envs.rules import ACTION_NAMES, EAST, NORTH, SOUTH, WEST, GridTask, Noise, Variant, paper_task
+from ._src.envs.rules import ACTION_NAMES, EAST, NORTH, SOUTH, WEST, Noise, Variant
 from ._src.errors import ConfigError, ExperimentFailed, InputError, IntractableError, ModelError
 from ._src.maths import LOG_FLOOR
 from ._src.model import Dirichlet, FullyObserved, GenerativeModel

@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 
 from dpefe import Agent, GridWorldVectorEnv
-from dpefe._src.envs.rules import GridTask
+from dpefe._src.envs.grid import GridTask
 from dpefe._src.tables import ColumnTable
 
 

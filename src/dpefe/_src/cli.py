@@ -209,8 +209,8 @@ def _add_beside(parser) -> None:  # noqa: ANN001
 
 def _list(args: argparse.Namespace) -> int:
     from .agents import AGENTS
+    from .envs.grid import paper_task
     from .envs.maze import MAZE_NAMES
-    from .envs.rules import paper_task
     from .experiments.catalogue import CATALOGUE
 
     print("agents (--agent):")

@@ -10,13 +10,17 @@ the other copies of the batch. Steps run as a compiled kernel (:mod:`dpefe._src.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import checks
 from ..errors import InputError
 from ..seeds import UniformStreams
-from .rules import GridTask, outcome_tables, sample_new_goals, sample_start_cells, start_observations
+from .rules import outcome_tables, sample_new_goals, sample_start_cells, start_observations
+
+if TYPE_CHECKING:
+    from .grid import GridTask
 
 __all__ = ["GridCopies", "TrueModel", "check_seed", "restart_streams"]
 

@@ -17,8 +17,9 @@ from gymnasium import spaces
 from .. import checks
 from ..errors import ConfigError, InputError
 from .engine import GridCopies, TrueModel, check_seed
+from .grid import GridTask, paper_task
 from .maze import Maze
-from .rules import NUM_ACTIONS, GridTask, Noise, paper_task
+from .rules import NUM_ACTIONS, Noise
 
 __all__ = ["GridWorldEnv"]
 

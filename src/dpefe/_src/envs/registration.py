@@ -14,8 +14,9 @@ from typing import Any
 
 import gymnasium
 
+from .grid import paper_task
 from .maze import MAZE_NAMES, Maze
-from .rules import PAPER_GOAL_CHANGE_EVERY, Noise, paper_task
+from .rules import PAPER_GOAL_CHANGE_EVERY, Noise
 from .vector import GridWorldVectorEnv
 
 __all__ = ["register_envs", "make_vector_env"]

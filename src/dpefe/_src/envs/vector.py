@@ -8,7 +8,7 @@ copy's trajectory depends only on its own seed, actions and resets, never on the
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import gymnasium
 import numpy as np
@@ -19,7 +19,11 @@ from gymnasium.vector.utils import batch_space
 from .. import checks
 from ..errors import ConfigError, InputError
 from .engine import GridCopies, TrueModel, check_seed
-from .rules import NUM_ACTIONS, GridTask
+from .maze import Maze
+from .rules import NUM_ACTIONS
+
+if TYPE_CHECKING:
+    from .grid import GridTask
 
 __all__ = ["CopiesVectorEnv", "Copies", "GridWorldVectorEnv", "parse_seeds"]
 
@@ -140,7 +144,7 @@ class GridWorldVectorEnv(TrueModel, CopiesVectorEnv):
     """
 
     def __init__(self, task: GridTask, num_envs: int) -> None:
-        if not isinstance(task, GridTask):
+        if not isinstance(getattr(task, "maze", None), Maze):  # what the copies need: a task on a maze
             raise ConfigError("task", f"expected a GridTask, got {type(task).__name__}")
         n = checks.whole_number("num_envs", num_envs, low=1)
         self._task = task

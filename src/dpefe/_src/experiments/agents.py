@@ -26,7 +26,7 @@ from ..agents import AGENTS, AIFT1Agent, CAIFAgent, DPEFEAgent, SIAgent, SIDPEFE
 from ..agents.active_inference import ActiveInferenceAgent
 from ..agents.protocol import Agent
 from ..checks import Choice
-from ..envs.rules import GridTask
+from ..envs.grid import GridTask
 from ..errors import ConfigError
 from ..model import GenerativeModel
 from ..seeds import RunSeeds, SeedLike

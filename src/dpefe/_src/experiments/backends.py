@@ -153,7 +153,7 @@ _worker_queue = None
 
 
 def _init_worker(queue, parent: int) -> None:  # noqa: ANN001 - a multiprocessing queue
-    """A worker (called by ``dpefe_cli.start_worker``, which has already left Ctrl-C to the parent): its progress
+    """A worker (called by ``dpefe_worker.start_worker``, which has already left Ctrl-C to the parent): its progress
     queue, one numba thread, and an exit as soon as the parent ``parent`` (a pid) is gone, e.g. killed with
     SIGKILL, rather than stepping its batch on for hours with nobody to take the result."""
     global _worker_queue
@@ -192,7 +192,7 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    from dpefe_cli import start_worker
+    from dpefe_worker import start_worker
 
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()

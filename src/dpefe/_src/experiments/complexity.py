@@ -32,7 +32,7 @@ def _time(fn: Callable[[], object], repeats: int) -> float:
 
 
 def _against_horizon(limit: float) -> list[tuple[str, str, int, float | None]]:
-    from ..envs.rules import paper_task
+    from ..envs.grid import paper_task
     from ..planning.classical import caif_efe
     from ..planning.dp import dp_efe
     from ..planning.sophisticated import si_efe
@@ -67,8 +67,8 @@ def _against_horizon(limit: float) -> list[tuple[str, str, int, float | None]]:
 
 
 def _against_states(largest_side: int) -> list[tuple[str, str, int, float | None]]:
+    from ..envs.grid import GridTask, paper_task
     from ..envs.maze import MAZE_NAMES, Maze
-    from ..envs.rules import GridTask, paper_task
     from ..model import FullyObserved
     from ..planning.dp import dp_efe
 

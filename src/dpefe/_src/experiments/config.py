@@ -33,7 +33,8 @@ from typing import Any
 
 from .. import checks
 from ..checks import Choice
-from ..envs.rules import GridTask, Noise, paper_task
+from ..envs.grid import GridTask, paper_task
+from ..envs.rules import Noise
 from ..errors import ConfigError
 from .agents import PLANNING_AGENTS, ModelKind, Preset
 from .tasks import Task, check_env, is_maze, make_task

@@ -1,0 +1,115 @@
+"""No import circles among the package's modules: each module's imports, at the top or inside a function, are read
+from its source (those under ``if TYPE_CHECKING:`` are for annotations only and never run), and any strongly
+connected set of more than one module fails, listing its modules."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+
+
+def _modules() -> dict[str, Path]:
+    found = {}
+    for path in sorted(SRC.rglob("*.py")):
+        parts = list(path.relative_to(SRC).with_suffix("").parts)
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if parts and parts[0] in ("dpefe", "dpefe_cli", "dpefe_worker"):
+            found[".".join(parts)] = path
+    return found
+
+
+def _type_checking_only(node: ast.AST) -> bool:
+    test = getattr(node, "test", None)
+    return isinstance(node, ast.If) and (
+        (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING")
+        or (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+    )
+
+
+def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
+    """The package modules ``name`` imports when it runs."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    targets: set[str] = set()
+
+    def visit(node: ast.AST) -> None:
+        if _type_checking_only(node):
+            for child in getattr(node, "orelse", []):
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            targets.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                origin = ".".join(base + ([node.module] if node.module else []))
+            else:
+                origin = node.module or ""
+            targets.add(origin)
+            targets.update(f"{origin}.{alias.name}" for alias in node.names)  # a submodule imported by name
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(ast.parse(path.read_text()))
+    return {t for t in targets if t in modules and t != name}
+
+
+def _circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Tarjan's strongly connected components of more than one module."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def connect(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                connect(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            connect(v)
+    return found
+
+
+def test_the_circle_finder_finds_a_circle_and_nothing_else():
+    assert _circles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert _circles({"a": {"b"}, "b": set()}) == []
+
+
+def test_the_import_reader_sees_relative_function_level_and_type_checking_imports_as_they_run(tmp_path):
+    source = (
+        "from typing import TYPE_CHECKING\nfrom . import b\nif TYPE_CHECKING:\n    from .c import X\n"
+        "def f():\n    from .d import y\n"
+    )
+    (tmp_path / "a.py").write_text(source)
+    modules = {m: tmp_path / f"{m}.py" for m in ("p.a", "p.b", "p.c", "p.d")}
+    assert _imports("p.a", tmp_path / "a.py", modules) == {"p.b", "p.d"}
+
+
+def test_no_module_of_the_package_imports_itself_through_others():
+    modules = _modules()
+    assert len(modules) > 50 and "dpefe._src.envs.grid" in modules
+    graph = {name: _imports(name, path, modules) for name, path in modules.items()}
+    circles = _circles(graph)
+    assert circles == [], "import circles: " + "; ".join(" -> ".join(c) for c in circles)
