@@ -209,3 +209,8 @@ def counts(field: str, value: object, *, ndim: int) -> np.ndarray:
     if np.any(arr.sum(axis=arr.ndim - ndim) <= 0):
         raise ModelError(field, "every column needs a positive total count (add a small prior)")
     return arr
+
+
+def settle(obj: object, name: str, value: object) -> None:
+    """Store the checked ``value`` of field ``name`` on a frozen dataclass, from its ``__post_init__``."""
+    object.__setattr__(obj, name, value)

@@ -109,20 +109,20 @@ class ActiveInferenceConfig(AgentConfig):
     learn_timeout: bool = True
 
     def __post_init__(self) -> None:
-        _set(self, "learning_rate", checks.positive("learning_rate", self.learning_rate))
-        _set(self, "refresh", checks.choice("refresh", self.refresh, Refresh))
-        _set(self, "replan_tolerance", checks.positive("replan_tolerance", self.replan_tolerance, allow_zero=True))
-        _set(self, "belief_tolerance", checks.probability("belief_tolerance", self.belief_tolerance, below_one=True))
-        _set(self, "alpha", checks.precision("alpha", self.alpha))
-        _set(self, "engine", checks.choice("engine", self.engine, Engine))
-        _set(self, "goal_doubt", checks.whole_number("goal_doubt", self.goal_doubt))
-        _set(self, "learn_terminal", checks.flag("learn_terminal", self.learn_terminal))
-        _set(self, "learn_timeout", checks.flag("learn_timeout", self.learn_timeout))
-        _set(self, "novelty", checks.positive("novelty", self.novelty, allow_zero=True))
-
-
-def _set(config: object, name: str, value: object) -> None:
-    object.__setattr__(config, name, value)
+        checks.settle(self, "learning_rate", checks.positive("learning_rate", self.learning_rate))
+        checks.settle(self, "refresh", checks.choice("refresh", self.refresh, Refresh))
+        checks.settle(
+            self, "replan_tolerance", checks.positive("replan_tolerance", self.replan_tolerance, allow_zero=True)
+        )
+        checks.settle(
+            self, "belief_tolerance", checks.probability("belief_tolerance", self.belief_tolerance, below_one=True)
+        )
+        checks.settle(self, "alpha", checks.precision("alpha", self.alpha))
+        checks.settle(self, "engine", checks.choice("engine", self.engine, Engine))
+        checks.settle(self, "goal_doubt", checks.whole_number("goal_doubt", self.goal_doubt))
+        checks.settle(self, "learn_terminal", checks.flag("learn_terminal", self.learn_terminal))
+        checks.settle(self, "learn_timeout", checks.flag("learn_timeout", self.learn_timeout))
+        checks.settle(self, "novelty", checks.positive("novelty", self.novelty, allow_zero=True))
 
 
 class ActiveInferenceAgent(Agent):

@@ -28,7 +28,7 @@ from ..learning import update_desirability, z_learning_rate
 from ..maths import softmax
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import SeedLike
-from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Refresh, _set
+from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Refresh
 
 __all__ = ["AIFT1Agent", "AIFConfig", "PreferenceMap"]
 
@@ -65,13 +65,13 @@ class AIFConfig(ActiveInferenceConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "e", checks.positive("e", self.e, allow_zero=True))
-        _set(self, "preference_map", checks.choice("preference_map", self.preference_map, PreferenceMap))
-        _set(self, "ambiguity", checks.flag("ambiguity", self.ambiguity))
+        checks.settle(self, "e", checks.positive("e", self.e, allow_zero=True))
+        checks.settle(self, "preference_map", checks.choice("preference_map", self.preference_map, PreferenceMap))
+        checks.settle(self, "ambiguity", checks.flag("ambiguity", self.ambiguity))
         if self.initial_alpha is not None:
-            _set(self, "initial_alpha", checks.precision("initial_alpha", self.initial_alpha))
-        _set(self, "initial_alpha_steps", checks.whole_number("initial_alpha_steps", self.initial_alpha_steps))
-        _set(self, "reference_rule", checks.flag("reference_rule", self.reference_rule))
+            checks.settle(self, "initial_alpha", checks.precision("initial_alpha", self.initial_alpha))
+        checks.settle(self, "initial_alpha_steps", checks.whole_number("initial_alpha_steps", self.initial_alpha_steps))
+        checks.settle(self, "reference_rule", checks.flag("reference_rule", self.reference_rule))
 
 
 class AIFT1Agent(ActiveInferenceAgent):

@@ -67,7 +67,7 @@ class QLearningConfig(AgentConfig):
             "tie_break": checks.choice("tie_break", self.tie_break, TieBreak),
         }
         for name, value in fields.items():
-            object.__setattr__(self, name, value)
+            checks.settle(self, name, value)
 
     @classmethod
     def reference(cls, **options) -> QLearningConfig:
@@ -93,7 +93,7 @@ class DynaQConfig(QLearningConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         steps = checks.whole_number("planning_steps", self.planning_steps, high=MAX_PLANNING_STEPS)
-        object.__setattr__(self, "planning_steps", steps)
+        checks.settle(self, "planning_steps", steps)
 
 
 class QLearningAgent(Agent):

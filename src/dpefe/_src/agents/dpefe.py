@@ -30,7 +30,7 @@ from ..checks import Choice
 from ..maths import softmax
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import RunSeeds, SeedLike
-from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Refresh, _set
+from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Refresh
 
 __all__ = ["DPEFEAgent", "DPEFEConfig", "Replan", "BeyondHorizon", "random_transition_prior"]
 
@@ -70,11 +70,11 @@ class DPEFEConfig(ActiveInferenceConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "horizon", checks.horizon(self.horizon))
-        _set(self, "gamma", checks.precision("gamma", self.gamma))
-        _set(self, "ambiguity", checks.flag("ambiguity", self.ambiguity))
-        _set(self, "replan", checks.choice("replan", self.replan, Replan))
-        _set(self, "beyond_horizon", checks.choice("beyond_horizon", self.beyond_horizon, BeyondHorizon))
+        checks.settle(self, "horizon", checks.horizon(self.horizon))
+        checks.settle(self, "gamma", checks.precision("gamma", self.gamma))
+        checks.settle(self, "ambiguity", checks.flag("ambiguity", self.ambiguity))
+        checks.settle(self, "replan", checks.choice("replan", self.replan, Replan))
+        checks.settle(self, "beyond_horizon", checks.choice("beyond_horizon", self.beyond_horizon, BeyondHorizon))
 
 
 def random_transition_prior(prior_seeds: Sequence[SeedLike], num_states: int, num_actions: int) -> np.ndarray:

@@ -26,7 +26,7 @@ from ..model import FullyObserved, GenerativeModel
 from ..planning.classical import check_enumeration_fits, enumerate_policies, first_action_marginal, policy_posterior
 from ..planning.sophisticated import SearchSettings, search
 from ..seeds import SeedLike
-from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Engine, _set
+from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Engine
 
 __all__ = ["CAIFAgent", "CAIFConfig", "SIAgent", "SIConfig", "SearchOptions", "run_models"]
 
@@ -39,9 +39,9 @@ class _ForwardConfig(ActiveInferenceConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "horizon", checks.horizon(self.horizon))
-        _set(self, "gamma", checks.precision("gamma", self.gamma))
-        _set(self, "ambiguity", checks.flag("ambiguity", self.ambiguity))
+        checks.settle(self, "horizon", checks.horizon(self.horizon))
+        checks.settle(self, "gamma", checks.precision("gamma", self.gamma))
+        checks.settle(self, "ambiguity", checks.flag("ambiguity", self.ambiguity))
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -63,8 +63,8 @@ class CAIFConfig(_ForwardConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "memory_limit", checks.memory_limit(self.memory_limit))
-        _set(self, "force", checks.flag("force", self.force))
+        checks.settle(self, "memory_limit", checks.memory_limit(self.memory_limit))
+        checks.settle(self, "force", checks.flag("force", self.force))
 
 
 _SEARCH = SearchSettings._field_defaults

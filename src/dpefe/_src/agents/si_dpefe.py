@@ -23,7 +23,6 @@ from ..errors import ConfigError
 from ..model import GenerativeModel
 from ..planning.sophisticated import search
 from ..seeds import SeedLike
-from .active_inference import _set
 from .dpefe import DPEFEAgent, DPEFEConfig
 from .forward import SearchOptions, run_models
 
@@ -45,7 +44,7 @@ class SIDPEFEConfig(SearchOptions, DPEFEConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "depth", checks.whole_number("depth", self.depth, high=self.horizon))
+        checks.settle(self, "depth", checks.whole_number("depth", self.depth, high=self.horizon))
         self.settings()
 
 

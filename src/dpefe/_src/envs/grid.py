@@ -74,7 +74,7 @@ class GridTask:
             if s < 2:
                 raise ConfigError("goal_change_every", "the goal cannot move in a maze with one free cell")
         for name, value in fields.items():
-            object.__setattr__(self, name, value)
+            checks.settle(self, name, value)
 
     @property
     def num_states(self) -> int:

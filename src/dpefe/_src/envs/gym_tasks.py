@@ -49,8 +49,6 @@ __all__ = ["GymTask", "GymCopies", "DynamicsTable", "dynamics_table"]
 DEFAULT_PRECISION = 4.0
 #: The time-out of an id without ``max_episode_steps``.
 DEFAULT_MAX_STEPS = 1000
-#: Keys of ``options`` the task reads itself; the rest go to ``gymnasium.make``.
-TASK_OPTIONS = ("precision",)
 #: What an environment (or a wrapper of it) may publish: its dynamics and its initial-state distribution.
 _PUBLISHED = ("P", "initial_state_distrib")
 

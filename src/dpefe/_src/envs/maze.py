@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import checks
 from ..errors import ConfigError
 
 __all__ = ["Maze", "load_maze", "MAZE_NAMES"]
@@ -61,9 +62,9 @@ class Maze:
         walls = _readonly(np.array(walls, dtype=bool))
         if walls.all():
             raise ConfigError("walls", f"maze '{self.name}' has no free cell")
-        object.__setattr__(self, "walls", walls)
-        object.__setattr__(self, "name", str(self.name))
-        object.__setattr__(self, "_hash", hash((self.name, walls.shape, walls.tobytes())))
+        checks.settle(self, "walls", walls)
+        checks.settle(self, "name", str(self.name))
+        checks.settle(self, "_hash", hash((self.name, walls.shape, walls.tobytes())))
 
     # -- construction -------------------------------------------------------------------------------------
 

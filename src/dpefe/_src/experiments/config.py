@@ -41,8 +41,6 @@ from .tasks import Task, check_env, is_maze, make_task
 
 __all__ = ["Experiment", "Unit", "GoalChange", "ModelKind", "parse_setting", "load_toml"]
 
-_AGENTS_NOTE = "see 'dpefe list'"
-
 
 class GoalChange(Choice):
     """How agents with a preference learn of a moved goal (agents without one find it from their rewards)."""
@@ -122,26 +120,29 @@ class Experiment:
     def __post_init__(self) -> None:
         from ..agents import AGENTS
 
-        put = _setter(self)
         if self.name is not None and (not isinstance(self.name, str) or not self.name.strip()):
             raise ConfigError("name", f"expected a non-empty string, got {self.name!r}")
         if not isinstance(self.description, str):
             raise ConfigError("description", f"expected a string, got {self.description!r}")
         check_env(self.env)
-        put("env_options", _check_env_options(self.env_options, self.env))
+        checks.settle(self, "env_options", _check_env_options(self.env_options, self.env))
         if self.model is not None:  # TOML and --set read model=true as a boolean
-            put("model", checks.choice("model", "true" if self.model is True else self.model, ModelKind))
-        put("stochastic", checks.flag("stochastic", self.stochastic))
-        put("noise", checks.choice("noise", self.noise, Noise))
+            checks.settle(
+                self, "model", checks.choice("model", "true" if self.model is True else self.model, ModelKind)
+            )
+        checks.settle(self, "stochastic", checks.flag("stochastic", self.stochastic))
+        checks.settle(self, "noise", checks.choice("noise", self.noise, Noise))
         if self.noise is Noise.REFERENCE and not self.stochastic:
             raise ConfigError("noise", "the reference noise model is a stochastic variant: set stochastic too")
         if self.goal_change_every is not None:
-            put("goal_change_every", checks.whole_number("goal_change_every", self.goal_change_every, low=1))
-        put("goal_change", checks.choice("goal_change", self.goal_change, GoalChange))
+            checks.settle(
+                self, "goal_change_every", checks.whole_number("goal_change_every", self.goal_change_every, low=1)
+            )
+        checks.settle(self, "goal_change", checks.choice("goal_change", self.goal_change, GoalChange))
         if self.step_penalty is not None:
-            put("step_penalty", checks.real_number("step_penalty", self.step_penalty))
+            checks.settle(self, "step_penalty", checks.real_number("step_penalty", self.step_penalty))
         if self.max_steps is not None:
-            put("max_steps", checks.whole_number("max_steps", self.max_steps, low=1, high=10**9))
+            checks.settle(self, "max_steps", checks.whole_number("max_steps", self.max_steps, low=1, high=10**9))
         agents = (self.agents,) if isinstance(self.agents, str) else self.agents
         if not isinstance(agents, Sequence) or not agents:
             raise ConfigError("agents", "expected a non-empty list of agent names")
@@ -150,23 +151,25 @@ class Experiment:
                 raise ConfigError("agents", f"unknown agent {a!r}; known: {', '.join(AGENTS)}")
         if len(set(agents)) != len(agents):
             raise ConfigError("agents", f"an agent is named twice in {list(agents)}")
-        put("agents", tuple(agents))
-        put("options", _check_options(self.options, self.agents))
-        put("sweep", _check_sweep(self.sweep, self.agents))
-        put("preset", checks.choice("preset", self.preset, Preset))
-        put("seeds", checks.whole_number("seeds", self.seeds, low=1, high=10**6))
-        put("seed_start", checks.whole_number("seed_start", self.seed_start, high=2**63 - 1 - self.seeds))
-        put("episodes", checks.whole_number("episodes", self.episodes, low=1, high=10**6))
+        checks.settle(self, "agents", tuple(agents))
+        checks.settle(self, "options", _check_options(self.options, self.agents))
+        checks.settle(self, "sweep", _check_sweep(self.sweep, self.agents))
+        checks.settle(self, "preset", checks.choice("preset", self.preset, Preset))
+        checks.settle(self, "seeds", checks.whole_number("seeds", self.seeds, low=1, high=10**6))
+        checks.settle(
+            self, "seed_start", checks.whole_number("seed_start", self.seed_start, high=2**63 - 1 - self.seeds)
+        )
+        checks.settle(self, "episodes", checks.whole_number("episodes", self.episodes, low=1, high=10**6))
         if self.horizon is not None:
-            put("horizon", checks.whole_number("horizon", self.horizon, low=1, high=10**5))
+            checks.settle(self, "horizon", checks.whole_number("horizon", self.horizon, low=1, high=10**5))
             if not any(a in PLANNING_AGENTS for a in self.agents):
                 raise ConfigError(
                     "horizon",
                     f"none of {', '.join(self.agents)} plans over a horizon ({', '.join(PLANNING_AGENTS)} do)",
                 )
         if self.batch_size is not None:
-            put("batch_size", checks.whole_number("batch_size", self.batch_size, low=1))
-        put("keep_preferences", checks.flag("keep_preferences", self.keep_preferences))
+            checks.settle(self, "batch_size", checks.whole_number("batch_size", self.batch_size, low=1))
+        checks.settle(self, "keep_preferences", checks.flag("keep_preferences", self.keep_preferences))
         if not is_maze(self.env):
             self._check_not_maze()
 
@@ -358,13 +361,6 @@ def load_toml(path: str | Path) -> list[Experiment]:
         raise ConfigError("experiment", f"{path} is not valid TOML: {str(exc).splitlines()[0]}") from None
     mapping.setdefault("name", path.stem)
     return [Experiment.from_mapping(mapping, required=("agents",))]
-
-
-def _setter(obj: object):
-    def put(name: str, value: object) -> None:
-        object.__setattr__(obj, name, value)
-
-    return put
 
 
 def _env_name(env: object) -> str:
