@@ -316,8 +316,10 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
         queue.shutdown()
     except BaseException:
         if started_here:  # no Ray process outlives a stopped command, and none of their farewells is printed
+            family = _descendants(os.getpid())
             with _stderr_silenced():
                 ray.shutdown()
+            _end_stragglers(family)
         raise
     if started_here:
         ray.shutdown()
@@ -378,6 +380,43 @@ def _check_reachable(address: str, seconds: float = 5.0) -> None:
     except OSError as exc:
         why = exc.strerror or type(exc).__name__
         raise ConfigError("address", f"cannot reach the Ray cluster at {address!r}: {why}") from None
+
+
+def _descendants(pid: int) -> set[int]:
+    """The processes descended from ``pid``, read from ``/proc`` (empty where there is none)."""
+    parents: dict[int, int] = {}
+    with contextlib.suppress(OSError):
+        for entry in os.listdir("/proc"):
+            if entry.isdigit():
+                with contextlib.suppress(OSError, IndexError, ValueError):
+                    with open(f"/proc/{entry}/stat") as f:
+                        parents[int(entry)] = int(f.read().rsplit(")", 1)[1].split()[1])
+    found, frontier = set(), {pid}
+    while frontier:
+        frontier = {p for p, parent in parents.items() if parent in frontier} - found
+        found |= frontier
+    return found
+
+
+def _end_stragglers(pids: set[int], seconds: float = 3.0) -> None:
+    """SIGKILL the processes of ``pids`` still alive ``seconds`` after a stopped Ray's shutdown: a worker whose
+    raylet was killed by the same signal (a job scheduler signals every process of the job) is left orphaned."""
+    deadline = time.monotonic() + seconds
+    alive = set(pids)
+    while alive and time.monotonic() < deadline:
+        alive = {p for p in alive if _alive(p)}
+        time.sleep(0.05)
+    for p in alive:
+        with contextlib.suppress(OSError):
+            os.kill(p, signal.SIGKILL)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
 
 
 @contextlib.contextmanager
