@@ -155,3 +155,20 @@ def test_the_progress_bar_names_one_experiment_or_counts_several():
     bar.add("paper/learned-c", 5)  # the batches of both now run mixed: the bar must not name the last one added
     assert bar.bar.desc.startswith("2 experiments") and bar.bar.total == 15
     bar.close()
+
+
+def test_the_kinds_of_environment_are_one_list_that_help_list_and_refusals_read(capsys):
+    from dpefe import MAZE_NAMES
+    from dpefe._src.experiments.tasks import ENV_KINDS
+
+    kinds = (*MAZE_NAMES, *ENV_KINDS)
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert main(["list"]) == 0
+    listed = capsys.readouterr().out
+    assert main(["run", "--env", "maze-9x9", "--quiet"]) == 2
+    refusal = capsys.readouterr().err
+    for kind in kinds:
+        assert kind in help_text and f"  {kind} " in listed and kind in refusal, kind
+    assert all(line in listed for line in ENV_KINDS.values())

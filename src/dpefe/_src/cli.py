@@ -139,18 +139,21 @@ _TASK_OPTIONS = ("env", "stochastic", "noise", "goal_change", "agent", "model", 
 
 def _add_run(commands) -> None:
     """The ``run`` command and its options."""
+    from .envs.maze import MAZE_NAMES
+    from .experiments.tasks import env_names
+
     run = commands.add_parser(
         "run",
         help="run a named experiment, a TOML file, or agents on a maze, and print a per-episode summary",
         description="Run a named experiment of the paper (see 'dpefe list'), an experiment TOML file, or agents "
-        "on a task (--env: a maze of the paper, tmaze, gym:ID, model:FILE.npz) for N seeds; print a per-episode "
+        f"on a task (--env: {env_names()}) for N seeds; print a per-episode "
         "summary (mean score, mean steps, "
         "share of runs reaching the goal) and store every episode in DIR/results.sqlite. Runs already in the "
         "store are not run again, so an interrupted command resumes where it stopped.",
     )
     run.add_argument("experiment", nargs="?", default=None, metavar="EXPERIMENT", help="paper/NAME or FILE.toml")
     run.add_argument("--env", default=None, metavar="ENV",
-                     help="maze-11x11 (default), maze-21x21, maze-31x31, tmaze, gym:ID or model:FILE.npz")  # fmt: skip
+                     help=f"{env_names()} (default {MAZE_NAMES[0]}; see 'dpefe list')")  # fmt: skip
     run.add_argument("--env-option", action="append", default=None, metavar="KEY=VALUE", dest="env_option",
                      help="an option of the task (e.g. --env-option map_name=8x8); repeatable")  # fmt: skip
     run.add_argument("--model", default=None, choices=("true", "learned"),
@@ -212,21 +215,22 @@ def _list(args: argparse.Namespace) -> int:
     from .envs.grid import paper_task
     from .envs.maze import MAZE_NAMES
     from .experiments.catalogue import CATALOGUE
+    from .experiments.tasks import ENV_KINDS
 
     print("agents (--agent):")
     width = max(len(n) for n in AGENTS)
     for name, cls in AGENTS.items():
         print(f"  {name:<{width}}  {cls.summary}")
     print("environments (--env; mazes take --stochastic [--noise paper|reference], --goal-change K):")
+    width = max(len(kind) for kind in (*MAZE_NAMES, *ENV_KINDS))
     for name in MAZE_NAMES:
         task = paper_task(name)
         print(
-            f"  {name}  {task.num_states} free cells, goal {task.goal}, "
+            f"  {name:<{width}}  {task.num_states} free cells, goal {task.goal}, "
             f"step penalty {task.step_penalty:g}, time-out {task.max_steps}"
         )
-    print("  tmaze       the T-maze: a hidden context, a cue of --env-option validity=V (default 1)")
-    print("  gym:ID      a Gymnasium id with discrete spaces (FrozenLake-v1, CliffWalking-v1, Taxi-v4, MiniGrid-...)")
-    print("  model:F     your own POMDP from the arrays of F.npz (A, B, D, C or log_C, goals, ...)")
+    for kind, line in ENV_KINDS.items():
+        print(f"  {kind:<{width}}  {line}")
     print("experiments (dpefe run NAME; every one: dpefe reproduce):")
     width = max(len(n) for n in CATALOGUE)
     for name, entry in CATALOGUE.items():

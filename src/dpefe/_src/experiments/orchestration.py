@@ -127,11 +127,7 @@ def run_experiments(
             address=address,
         )
     except BaseException as exc:  # a Ctrl-C, a SIGTERM, a backend that would not start: no run is left running
-        why = stop_reason(exc) if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
-        store.mark_stopped(
-            ((b.experiment.label, b.unit.label, s) for b in batches if id(b) not in writer.ended for s in b.seeds),
-            why.splitlines()[0] if why.strip() else type(exc).__name__,
-        )
+        writer.stopped(batches, exc)
         raise
     if writer.failures:
         raise ExperimentFailed(f"{len(writer.failures)} batch(es) failed, first: {writer.failures[0]}")
@@ -154,6 +150,15 @@ class _Writer:
             )  # fmt: skip
         self.outcomes[id(exp)].made.setdefault(batch.unit.label, []).extend(results)
         self.ended.add(id(batch))
+
+    def stopped(self, batches: Sequence[Batch], exc: BaseException) -> None:
+        """Mark the runs of the batches not written (nor failed) ``stopped``, with why: ``interrupted`` or
+        ``terminated`` for a signal, else the error's first line."""
+        why = stop_reason(exc) if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
+        self.store.mark_stopped(
+            ((b.experiment.label, b.unit.label, s) for b in batches if id(b) not in self.ended for s in b.seeds),
+            why.strip().splitlines()[0] if why.strip() else type(exc).__name__,
+        )
 
     def error(self, batch: Batch, exc: BaseException) -> None:
         message = f"{type(exc).__name__}: {exc}".splitlines()[0]

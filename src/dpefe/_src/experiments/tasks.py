@@ -31,10 +31,20 @@ from ..envs.maze import MAZE_NAMES
 from ..errors import ConfigError
 from ..model import GenerativeModel
 
-__all__ = ["Task", "make_task", "is_maze", "load_model_task", "ENV_KINDS"]
+__all__ = ["Task", "make_task", "is_maze", "load_model_task", "ENV_KINDS", "env_names"]
 
-#: The kinds of ``env`` besides the mazes, for messages.
-ENV_KINDS = ("maze-11x11", "maze-21x21", "maze-31x31", "tmaze", "gym:ID", "model:FILE.npz")
+#: The kinds of ``env`` besides the mazes (``MAZE_NAMES``), each with one line on it: the one list that
+#: ``--env``'s help, ``dpefe list`` and the refusal of an unknown ``env`` read.
+ENV_KINDS: dict[str, str] = {
+    "tmaze": "the T-maze: a hidden context, a cue of --env-option validity=V (default 1)",
+    "gym:ID": "a Gymnasium id with discrete spaces (FrozenLake-v1, CliffWalking-v1, Taxi-v4, MiniGrid-...)",
+    "model:FILE.npz": "your own POMDP from the arrays of FILE.npz (A, B, D, C or log_C, goals, ...)",
+}
+
+
+def env_names() -> str:
+    """Every kind of ``env``, the mazes first: ``maze-11x11, ..., tmaze, gym:ID, model:FILE.npz``."""
+    return ", ".join((*MAZE_NAMES, *ENV_KINDS))
 
 
 class Task(Protocol):
@@ -69,7 +79,7 @@ def check_env(env: object) -> None:
         return
     if isinstance(env, str) and (env.startswith("gym:") and len(env) > 4 or env.startswith("model:")):
         return
-    raise ConfigError("env", f"unknown environment {env!r}; known: {', '.join(ENV_KINDS)} or a TabularTask")
+    raise ConfigError("env", f"unknown environment {env!r}; known: {env_names()} or a TabularTask")
 
 
 def make_task(env: object, options: Mapping[str, Any], *, max_steps: int | None) -> Task:
