@@ -26,10 +26,10 @@ import dataclasses
 import itertools
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from .. import checks
 from ..checks import Choice
@@ -40,6 +40,8 @@ from .agents import PLANNING_AGENTS, ModelKind, Preset
 from .tasks import Task, check_env, is_maze, make_task
 
 __all__ = ["Experiment", "Unit", "GoalChange", "ModelKind", "parse_setting", "load_toml"]
+
+T = TypeVar("T")
 
 
 class GoalChange(Choice):
@@ -248,7 +250,22 @@ class Experiment:
     # ---------------------------------------------------------------- what it runs
 
     def task(self) -> GridTask | Task:
-        """The task: a grid world (:class:`GridTask`) or another :class:`~dpefe._src.experiments.tasks.Task`."""
+        """The task: a grid world (:class:`GridTask`) or another :class:`~dpefe._src.experiments.tasks.Task`.
+
+        Built once per experiment and kept (a pickled experiment carries it to the workers): a model file is read
+        once, so the rows come from the arrays whose digest the store keeps, even if the file changes mid-run.
+        """
+        return self.resolved("task", self._build_task)
+
+    def resolved(self, key: str, make: Callable[[], T]) -> T:
+        """What ``make()`` returns, made once per experiment and kept under ``key`` (pickled with the experiment,
+        so the workers receive it resolved; ``dataclasses.replace`` starts afresh)."""
+        memo = self.__dict__.setdefault("_resolved", {})
+        if key not in memo:
+            memo[key] = make()
+        return memo[key]
+
+    def _build_task(self) -> GridTask | Task:
         if not is_maze(self.env):
             return make_task(self.env, self.env_options, max_steps=self.max_steps)
         return paper_task(

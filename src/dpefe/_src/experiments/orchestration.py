@@ -26,7 +26,13 @@ class Outcome:
 
 
 def check_units(experiment: Experiment) -> None:
-    """Build every unit's agent for one seed, so that a bad option is refused before anything runs or is stored."""
+    """Build every unit's agent for one seed, so that a bad option is refused before anything runs or is stored;
+    once per experiment (the command line checks before it makes the store, the runner again for Python callers,
+    and the second check is free)."""
+    experiment.resolved("units checked", lambda: _build_each_unit(experiment))
+
+
+def _build_each_unit(experiment: Experiment) -> bool:
     task = experiment.task()
     for unit in experiment.units():
         try:
@@ -38,6 +44,7 @@ def check_units(experiment: Experiment) -> None:
             from ..errors import ConfigError
 
             raise ConfigError(f"{unit.agent}.{field_name}", exc.problem) from None  # type: ignore[attr-defined]
+    return True
 
 
 #: The fewest seeds a parallel backend puts in one batch when it splits a unit (below this, batch steps cost
@@ -143,11 +150,9 @@ class _Writer:
 
     def result(self, batch: Batch, results: list[RunResult]) -> None:
         exp = batch.experiment
-        for r in results:
-            self.store.write_run(
-                exp.label, batch.unit.label, r.seed, r.episodes, seconds=r.seconds, preset=exp.preset.value,
-                config=exp.unit_config(batch.unit), steps=r.steps, preferences=r.preferences,
-            )  # fmt: skip
+        self.store.write_runs(
+            exp.label, batch.unit.label, results, preset=exp.preset.value, config=exp.unit_config(batch.unit)
+        )
         self.outcomes[id(exp)].made.setdefault(batch.unit.label, []).extend(results)
         self.ended.add(id(batch))
 

@@ -307,51 +307,19 @@ class ResultsStore:
     ) -> None:
         """Write one finished run (its episodes, its ``runs`` row and its final preference ``C`` if given) in a
         single transaction."""
-        rows = [
-            (
-                experiment,
-                agent,
-                int(seed),
-                e.episode,
-                e.steps,
-                e.score,
-                int(e.reached_goal),
-                e.goal,
-                e.start,
-                preset,
-                None if e.terminated is None else int(e.terminated),
-                None if e.truncated is None else int(e.truncated),
-            )
-            for e in episodes
-        ]
         with self._connect() as db:
-            db.executemany(
-                "INSERT OR REPLACE INTO episodes "
-                "(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, preset, terminated, "
-                "truncated) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                rows,
-            )
-            started = db.execute(
-                "SELECT started FROM runs WHERE experiment = ? AND agent = ? AND seed = ?", (experiment, agent, seed)
-            ).fetchone()
-            db.execute(
-                "INSERT OR REPLACE INTO runs (experiment, agent, seed, status, version, config, episodes, steps, "
-                "seconds, started, finished, error) VALUES (?, ?, ?, 'finished', ?, ?, ?, ?, ?, ?, ?, NULL)",
-                (
-                    experiment,
-                    agent,
-                    int(seed),
-                    __version__,
-                    json.dumps(config or {}, sort_keys=True),
-                    len(rows),
-                    int(sum(r[4] for r in rows) if steps is None else steps),
-                    float(seconds),
-                    started[0] if started and started[0] else _now(),
-                    _now(),
-                ),
-            )
-            if preferences is not None:
-                _write_preferences(db, experiment, agent, seed, preferences)
+            _insert_run(db, experiment, agent, seed, episodes, seconds, preset, config, steps, preferences)
+
+    def write_runs(
+        self, experiment: str, agent: str, runs: Iterable, *, preset: str = "paper", config: dict | None = None
+    ) -> None:
+        """Write finished runs of one unit (each with ``seed``, ``episodes``, ``seconds``, ``steps`` and
+        ``preferences``, as a :class:`~dpefe.RunResult`) in one transaction over one connection."""
+        with self._connect() as db:
+            for r in runs:
+                _insert_run(
+                    db, experiment, agent, r.seed, r.episodes, r.seconds, preset, config, r.steps, r.preferences
+                )
 
     def preferences(self, experiment: str, agent: str) -> dict[int, np.ndarray]:
         """The final preference ``C`` of each stored run of ``agent``, by seed."""
@@ -503,3 +471,62 @@ def _differences(stored: dict, new: dict, prefix: str = "") -> str:
 
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _insert_run(
+    db: sqlite3.Connection,
+    experiment: str,
+    agent: str,
+    seed: int,
+    episodes: Iterable[EpisodeRow],
+    seconds: float,
+    preset: str,
+    config: dict | None,
+    steps: int | None,
+    preferences: np.ndarray | None,
+) -> None:
+    """Insert one finished run's episodes, its ``runs`` row and its final ``C`` within the transaction ``db``."""
+    rows = [
+        (
+            experiment,
+            agent,
+            int(seed),
+            e.episode,
+            e.steps,
+            e.score,
+            int(e.reached_goal),
+            e.goal,
+            e.start,
+            preset,
+            None if e.terminated is None else int(e.terminated),
+            None if e.truncated is None else int(e.truncated),
+        )
+        for e in episodes
+    ]
+    db.executemany(
+        "INSERT OR REPLACE INTO episodes "
+        "(experiment, agent, seed, episode, steps, score, reached_goal, goal, start, preset, terminated, "
+        "truncated) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        rows,
+    )
+    started = db.execute(
+        "SELECT started FROM runs WHERE experiment = ? AND agent = ? AND seed = ?", (experiment, agent, seed)
+    ).fetchone()
+    db.execute(
+        "INSERT OR REPLACE INTO runs (experiment, agent, seed, status, version, config, episodes, steps, "
+        "seconds, started, finished, error) VALUES (?, ?, ?, 'finished', ?, ?, ?, ?, ?, ?, ?, NULL)",
+        (
+            experiment,
+            agent,
+            int(seed),
+            __version__,
+            json.dumps(config or {}, sort_keys=True),
+            len(rows),
+            int(sum(r[4] for r in rows) if steps is None else steps),
+            float(seconds),
+            started[0] if started and started[0] else _now(),
+            _now(),
+        ),
+    )
+    if preferences is not None:
+        _write_preferences(db, experiment, agent, seed, preferences)
