@@ -434,3 +434,18 @@ def test_no_python_output_replaces_what_it_must_not(finished, tmp_path, writer, 
     assert (finished / "results.sqlite").read_bytes() == before
     if kind == "a symlink":
         assert (tmp_path / "real.csv").read_text() == "kept\n"
+
+
+@trust("bounds")
+def test_every_planner_keeps_to_one_memory_rule_half_the_memory_available(monkeypatch):
+    """dp_efe's plans, like the enumerating and searching planners, may take half the memory available, not all."""
+    from dpefe._src.planning import memory
+
+    B2 = np.stack([np.eye(3)] * 2, axis=-1)
+    need = 8.0 * 1 * 10 * 2 * 3  # G [1, 10, 2, 3]
+    monkeypatch.setattr(memory, "available_memory", lambda: int(1.5 * need))  # room for it, but not twice
+    with pytest.raises(IntractableError, match=r"more than the limit of .* \(half the memory available\)"):
+        dp_efe(np.eye(3), B2, np.full(3, 1 / 3), 10)
+    monkeypatch.setattr(memory, "available_memory", lambda: int(2.5 * need))
+    assert dp_efe(np.eye(3), B2, np.full(3, 1 / 3), 10).shape[-1] == 3
+    assert memory.resolve_memory_limit(None) == 2.5 * need / 2

@@ -38,8 +38,7 @@ from .errors import ConfigError, IntractableError, ModelError
 from .maths import LOG_FLOOR
 from .model import Dirichlet, FullyObserved, GenerativeModel
 from .planning.dp import SPARSE_MIN_STATES
-from .planning.memory import format_bytes
-from .planning.memory import memory_limit as resolve_memory_limit
+from .planning.memory import format_bytes, resolve_memory_limit
 from .tables import ColumnTable
 
 __all__ = ["from_pymdp", "to_pymdp", "FACTOR_TOLERANCE"]

@@ -86,10 +86,10 @@ def random_transition_prior(prior_seeds: Sequence[SeedLike], num_states: int, nu
             need more than half the memory available now.
     """
     from ..errors import IntractableError
-    from ..planning.memory import format_bytes, memory_limit
+    from ..planning.memory import format_bytes, resolve_memory_limit
 
     N, S, U = len(prior_seeds), num_states, num_actions
-    need, limit = 8.0 * (N + 1) * S * S * U, memory_limit(None)
+    need, limit = 8.0 * (N + 1) * S * S * U, resolve_memory_limit(None)
     if need > limit:
         raise IntractableError(
             "num_states",

@@ -29,8 +29,7 @@ from ..errors import IntractableError, ModelError
 from ..maths import entropy, softmax
 from ..model import FullyObserved, GenerativeModel
 from .inputs import column_totals, learns, model_and_args, novelty_scale, preferences
-from .memory import format_bytes
-from .memory import memory_limit as resolve_memory_limit
+from .memory import format_bytes, resolve_memory_limit
 
 __all__ = [
     "PolicyEFE",

@@ -119,15 +119,16 @@ Plan = Callable[..., None]
 
 
 def _refuse_unaffordable(R: int, T: int, U: int, S: int) -> None:
-    """One :class:`IntractableError` naming the bytes when the plans ``G [R, T, U, S]`` cannot fit in memory."""
-    from .memory import available_memory, format_bytes
+    """One :class:`IntractableError` naming the bytes when the plans ``G [R, T, U, S]`` need more than the
+    planners' memory limit (half the memory available now, as for every planner)."""
+    from .memory import format_bytes, resolve_memory_limit
 
-    need, free = 8.0 * R * T * U * S, available_memory()
-    if need > free:
+    need, limit = 8.0 * R * T * U * S, resolve_memory_limit(None)
+    if need > limit:
         raise IntractableError(
             "horizon",
-            f"the plans G [{R}, {T}, {U}, {S}] of horizon {T} need {format_bytes(need)}, more than the "
-            f"{format_bytes(free)} available; use a shorter horizon",
+            f"the plans G [{R}, {T}, {U}, {S}] of horizon {T} need {format_bytes(need)}, more than the limit of "
+            f"{format_bytes(limit)} (half the memory available); use a shorter horizon",
         )
 
 

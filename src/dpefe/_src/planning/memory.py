@@ -6,7 +6,7 @@ import os
 
 from .. import checks
 
-__all__ = ["available_memory", "format_bytes", "memory_limit"]
+__all__ = ["available_memory", "format_bytes", "resolve_memory_limit"]
 
 #: Used when neither /proc/meminfo nor os.sysconf tells the machine's memory.
 _FALLBACK_MEMORY = 4 * 2**30
@@ -35,7 +35,8 @@ def format_bytes(n: float) -> str:
     return f"{n / 2**30:,.1f} GiB"
 
 
-def memory_limit(value: object) -> float:
-    """``value`` checked (a number of bytes > 0), or half of :func:`available_memory` if None."""
+def resolve_memory_limit(value: object) -> float:
+    """The one memory rule of the planners: ``value`` checked (a number of bytes > 0, see
+    :func:`~dpefe._src.checks.memory_limit`), or half of the memory :func:`available_memory` finds now if None."""
     limit = checks.memory_limit(value)
     return available_memory() / 2 if limit is None else limit

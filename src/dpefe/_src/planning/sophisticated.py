@@ -40,8 +40,7 @@ from ..errors import IntractableError
 from ..maths import LOG_FLOOR, entropy, log_stable, softmax
 from .classical import check_belief, dense_model, forward_step, prediction_novelty
 from .inputs import model_and_args, preferences
-from .memory import format_bytes
-from .memory import memory_limit as resolve_memory_limit
+from .memory import format_bytes, resolve_memory_limit
 
 __all__ = ["si_efe", "si_search", "SearchTree", "SearchSettings", "search"]
 
