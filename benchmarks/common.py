@@ -68,7 +68,7 @@ def machine() -> str:
     try:
         blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
         blas_text = f"{blas.get('name', '?')} {blas.get('version', '')}".strip()
-    except Exception:  # noqa: BLE001 - older numpy reports no dict
+    except Exception:  # older numpy reports no dict
         blas_text = "?"
     return (
         f"machine: {platform.platform()}, {os.cpu_count()} cpus; python {platform.python_version()}, "

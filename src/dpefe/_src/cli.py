@@ -204,7 +204,7 @@ def _add_reproduce(commands) -> None:
     reproduce.set_defaults(handler=_reproduce)
 
 
-def _add_beside(parser) -> None:  # noqa: ANN001
+def _add_beside(parser) -> None:
     parser.add_argument("--beside", action="append", default=[], type=_directory, metavar="DIR",
                         help="another store (e.g. the other preset's reproduction) whose claims the report sets "
                         "beside this one's; may be given more than once")  # fmt: skip
@@ -333,7 +333,7 @@ def _run(args: argparse.Namespace) -> int:
         )
         bar = _Bar(args.quiet)
 
-        def planned(experiment, outcome, todo, bar=bar) -> None:  # noqa: ANN001
+        def planned(experiment, outcome, todo, bar=bar) -> None:
             bar.add(experiment.label, todo * experiment.episodes)
             for label, already in outcome.already.items():
                 if already:
@@ -366,7 +366,7 @@ def _reproduce(args: argparse.Namespace) -> int:
     bar = _Bar(args.quiet)
     start = time.perf_counter()
 
-    def on_experiment(experiment, outcome, todo) -> None:  # noqa: ANN001
+    def on_experiment(experiment, outcome, todo) -> None:
         bar.add(experiment.label, todo * experiment.episodes)
 
     try:

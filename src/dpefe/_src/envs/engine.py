@@ -51,17 +51,17 @@ class TrueModel:
         return self._task
 
     @property
-    def A(self) -> np.ndarray:  # noqa: N802
+    def A(self) -> np.ndarray:
         """True likelihood ``[O, S]`` (raises ConfigError in the reference noise model)."""
         return self._task.likelihood()
 
     @property
-    def B(self) -> np.ndarray:  # noqa: N802
+    def B(self) -> np.ndarray:
         """True transitions ``[S, S, U]``."""
         return self._task.transition_matrix()
 
     @property
-    def D(self) -> np.ndarray:  # noqa: N802
+    def D(self) -> np.ndarray:
         """True initial-state prior ``[S]`` for the task's goal (starts avoid the current goal)."""
         return self._task.initial_prior()
 
@@ -71,7 +71,7 @@ class TrueModel:
         return self._task.observation_kernel()
 
 
-def restart_streams(copies, rows: np.ndarray, seeds: Sequence[int | None]) -> np.ndarray:  # noqa: ANN001
+def restart_streams(copies, rows: np.ndarray, seeds: Sequence[int | None]) -> np.ndarray:
     """The stream part of a reset of ``rows`` of ``copies`` (an engine with ``streams``, ``seeds`` and ``n``): a
     copy with a seed, or every copy at the first reset (which must reset them all), restarts its stream from that
     seed (fresh entropy for ``None``); the others continue. Returns the rows restarted."""

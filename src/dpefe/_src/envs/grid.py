@@ -121,7 +121,7 @@ class GridTask:
     def _known_likelihood(self) -> sp.csr_array | FullyObserved:
         return sp.csr_array(self.likelihood()) if self.variant is Variant.PAPER else FullyObserved(self.num_states)
 
-    def make_vector_env(self, num_envs: int):  # noqa: ANN201
+    def make_vector_env(self, num_envs: int):
         """``num_envs`` copies (a :class:`~dpefe.GridWorldVectorEnv`)."""
         from .vector import GridWorldVectorEnv
 

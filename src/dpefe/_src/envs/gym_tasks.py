@@ -220,7 +220,7 @@ class GymTask:
         }
 
 
-def _check_flags(spec, options: Mapping[str, Any]) -> None:  # noqa: ANN001 - a gymnasium EnvSpec
+def _check_flags(spec, options: Mapping[str, Any]) -> None:  # a gymnasium EnvSpec
     """Refuse a non-boolean value for an option whose default is a boolean (``is_slippery=maybe`` would be taken
     as true): the default is the spec's, else the environment constructor's."""
     import inspect
@@ -238,7 +238,7 @@ def _check_flags(spec, options: Mapping[str, Any]) -> None:  # noqa: ANN001 - a 
             checks.flag(f"env_options.{key}", value)
 
 
-def _discrete_spaces(env_id: str, env) -> tuple[int, int]:  # noqa: ANN001
+def _discrete_spaces(env_id: str, env) -> tuple[int, int]:
     from gymnasium import spaces
 
     for name, space in (("an observation", env.observation_space), ("an action", env.action_space)):

@@ -43,7 +43,7 @@ def make_vector_env(
     return GridWorldVectorEnv(paper_task(maze, **task), num_envs)
 
 
-def make_tmaze(validity: float = 1.0, precision: float = 3.0):  # noqa: ANN201
+def make_tmaze(validity: float = 1.0, precision: float = 3.0):
     """One copy of the T-maze (the entry point of ``dpefe/TMaze-v0``); the time limit is the registry's."""
     from .tabular import TabularEnv
     from .tmaze import tmaze_task

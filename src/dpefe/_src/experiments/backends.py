@@ -137,7 +137,7 @@ def execute(
                 results = run_batch_of(batch, progress)
             except (KeyboardInterrupt, SystemExit):
                 raise
-            except Exception as exc:  # noqa: BLE001 - recorded in the store and reported by the caller
+            except Exception as exc:  # recorded in the store and reported by the caller
                 on_error(batch, exc)
             else:
                 on_result(batch, results)
@@ -152,7 +152,7 @@ def execute(
 _worker_queue = None
 
 
-def _init_worker(queue, parent: int) -> None:  # noqa: ANN001 - a multiprocessing queue
+def _init_worker(queue, parent: int) -> None:  # a multiprocessing queue
     """A worker (called by ``dpefe_worker.start_worker``, which has already left Ctrl-C to the parent): its progress
     queue, one numba thread, and an exit as soon as the parent ``parent`` (a pid) is gone, e.g. killed with
     SIGKILL, rather than stepping its batch on for hours with nobody to take the result."""
@@ -170,7 +170,7 @@ def _exit_with_parent(parent: int, every: float = 0.5) -> None:
     os._exit(1)
 
 
-def _queue_progress(queue) -> Progress:  # noqa: ANN001
+def _queue_progress(queue) -> Progress:
     return Progress(steps=lambda n: queue.put(("steps", n)), episodes=lambda n: queue.put(("episodes", n)))
 
 
@@ -178,7 +178,7 @@ def _pool_work(batch: Batch) -> list[RunResult]:
     return run_batch_of(batch, _queue_progress(_worker_queue))
 
 
-def _drain(queue, progress: Progress, get: Callable) -> None:  # noqa: ANN001
+def _drain(queue, progress: Progress, get: Callable) -> None:
     while True:
         try:
             items = get(queue)
@@ -188,7 +188,7 @@ def _drain(queue, progress: Progress, get: Callable) -> None:  # noqa: ANN001
             (progress.steps if kind == "steps" else progress.episodes)(n)
 
 
-def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  # noqa: ANN001
+def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -213,7 +213,7 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:  
                 batch = pending.pop(future)
                 try:
                     results = future.result()
-                except Exception as exc:  # noqa: BLE001
+                except Exception as exc:
                     on_error(batch, exc)
                 else:
                     on_result(batch, results)
@@ -264,7 +264,7 @@ def _interrupt_deferred() -> Iterator[None]:
         raise KeyboardInterrupt  # the previous handler returned (it did not raise)
 
 
-def _stop_workers(pool) -> None:  # noqa: ANN001 - a ProcessPoolExecutor
+def _stop_workers(pool) -> None:  # a ProcessPoolExecutor
     """Terminate the pool's processes and wait for them, so that none is left running, or starting against the
     parent's vanished queue, once the parent exits (``terminate_workers`` from Python 3.14 on)."""
     stop = getattr(pool, "terminate_workers", None)
@@ -281,14 +281,14 @@ def _stop_workers(pool) -> None:  # noqa: ANN001 - a ProcessPoolExecutor
 # ---------------------------------------------------------------------------- ray
 
 
-def _ray_work(batch: Batch, queue) -> list[RunResult]:  # noqa: ANN001 - a ray.util.queue.Queue
+def _ray_work(batch: Batch, queue) -> list[RunResult]:  # a ray.util.queue.Queue
     import numba
 
     numba.set_num_threads(1)
     return run_batch_of(batch, _queue_progress(queue))
 
 
-def _execute_on_ray(batches, on_result, on_error, progress, workers, address) -> None:  # noqa: ANN001
+def _execute_on_ray(batches, on_result, on_error, progress, workers, address) -> None:
     try:
         import ray
         from ray.util.queue import Queue
@@ -308,7 +308,7 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
                 batch = pending.pop(ref)
                 try:
                     results = ray.get(ref)
-                except Exception as exc:  # noqa: BLE001
+                except Exception as exc:
                     on_error(batch, getattr(exc, "cause", None) or exc)
                 else:
                     on_result(batch, results)
@@ -325,7 +325,7 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
         ray.shutdown()
 
 
-def _start_ray(ray, address: str | None, workers: int | None) -> None:  # noqa: ANN001 - the ray module
+def _start_ray(ray, address: str | None, workers: int | None) -> None:  # the ray module
     """``ray.init``, holding a Ctrl-C or SIGTERM that arrives meanwhile until the start has ended, and keeping the
     command's own SIGTERM handler.
 

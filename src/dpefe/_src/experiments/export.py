@@ -18,7 +18,7 @@ EPISODE_COLUMNS = (
 SUMMARY_COLUMNS = ("experiment", "agent", "episode", "seeds", "mean_score", "se_score", "mean_steps", "goal_rate")
 
 
-def _write_csv(path: Path, header: tuple[str, ...], rows) -> None:  # noqa: ANN001 - rows: iterable of rows
+def _write_csv(path: Path, header: tuple[str, ...], rows) -> None:  # rows: iterable of rows
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(header)

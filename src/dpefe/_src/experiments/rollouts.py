@@ -18,7 +18,7 @@ __all__ = ["compiled_rollout", "GridRollout", "AIFGridRollout", "DPEFEGridRollou
 STEPS_PER_CALL = 100_000
 
 
-def compiled_rollout(env, agent, *, tally, heartbeat, actions: np.ndarray):  # noqa: ANN001, ANN201
+def compiled_rollout(env, agent, *, tally, heartbeat, actions: np.ndarray):
     """The compiled rollout of ``agent`` on ``env``, or None when the pair has none (the runner then steps the
     batch through ``act``, ``step`` and ``observe``)."""
     from ..agents.aif import AIFT1Agent
@@ -43,7 +43,7 @@ def compiled_rollout(env, agent, *, tally, heartbeat, actions: np.ndarray):  # n
 class GridRollout:
     """What every rollout on a grid world's copies shares: the copies' arrays, the tally, the calls' exits."""
 
-    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:  # noqa: ANN001
+    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
         from numba import get_num_threads
 
         from ..kernels import rollout
@@ -93,7 +93,7 @@ class GridRollout:
 class AIFGridRollout(GridRollout):
     """AIF (T = 1) on a grid world's copies (:func:`dpefe._src.kernels.rollout.advance_aif_grid`)."""
 
-    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:  # noqa: ANN001
+    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
         from ..agents.aif import PreferenceMap
 
         super().__init__(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
@@ -127,7 +127,7 @@ class TabularGridRollout(GridRollout):
     """Q-learning, Dyna-Q or the random agent on a grid world's copies
     (:func:`dpefe._src.kernels.rollout.advance_tabular_grid`)."""
 
-    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:  # noqa: ANN001
+    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
         from ..agents.baselines import RandomAgent, TieBreak, no_model
 
         super().__init__(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
@@ -155,7 +155,7 @@ class TabularGridRollout(GridRollout):
 class DPEFEGridRollout(GridRollout):
     """DPEFE on a grid world's copies between its plans (:func:`dpefe._src.kernels.rollout.advance_dpefe_grid`)."""
 
-    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:  # noqa: ANN001
+    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
         from ..agents.dpefe import BeyondHorizon, Replan
         from ..maths import LOG_FLOOR
 

@@ -102,7 +102,7 @@ def run_batch(
     return tally.results()
 
 
-def _batch_step(env, agent: Agent, active: np.ndarray, actions: np.ndarray, tally: _Tally, heartbeat: _Heartbeat):  # noqa: ANN001, ANN202
+def _batch_step(env, agent: Agent, active: np.ndarray, actions: np.ndarray, tally: _Tally, heartbeat: _Heartbeat):
     """One step of every run of ``active``: ``(runs whose episode ended, (success, terminated, truncated) [N])``."""
     heartbeat.add(active.size)
     actions[active] = agent.act(active)
@@ -121,7 +121,7 @@ def _batch_step(env, agent: Agent, active: np.ndarray, actions: np.ndarray, tall
     return ended, (success, terminated, truncated)
 
 
-def _start(env, agent: Agent, env_seeds: Sequence[int], tell_goals: bool):  # noqa: ANN001, ANN202
+def _start(env, agent: Agent, env_seeds: Sequence[int], tell_goals: bool):
     """The first episode of every copy and run: ``(env, info)``. A vector env that resets copies by itself is
     refused (the runner resets each copy when its run wants to); one that does not freeze ended copies is
     wrapped in :class:`FreezeEnded`."""
@@ -151,18 +151,18 @@ class FreezeEnded:
 
     freezes_ended_copies = True
 
-    def __init__(self, env) -> None:  # noqa: ANN001
+    def __init__(self, env) -> None:
         self.env, self.num_envs = env, env.num_envs
         self.ended = np.zeros(self.num_envs, dtype=bool)
         self.last: tuple[np.ndarray, ...] = ()
 
-    def reset(self, *, seed=None, options=None):  # noqa: ANN001, ANN201
+    def reset(self, *, seed=None, options=None):
         rows = np.ones(self.num_envs, dtype=bool) if not options else options["reset_mask"].copy()
         obs, info = self.env.reset(seed=seed, options=options)  # Gymnasium pops the mask from the options
         self.ended[rows] = False
         return obs, info
 
-    def step(self, actions: np.ndarray):  # noqa: ANN201
+    def step(self, actions: np.ndarray):
         held = self.ended.copy()
         if held.any():
             self.env.reset(options={"reset_mask": held})
@@ -180,7 +180,7 @@ class FreezeEnded:
         self.env.close()
 
 
-def _restart(env, agent: Agent, tally: _Tally, rows: np.ndarray, tell_goals: bool) -> None:  # noqa: ANN001
+def _restart(env, agent: Agent, tally: _Tally, rows: np.ndarray, tell_goals: bool) -> None:
     """New episodes in the copies and runs ``rows`` (the goal told first, if goals are told)."""
     mask = np.zeros(agent.num_runs, dtype=bool)
     mask[rows] = True
