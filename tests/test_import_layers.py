@@ -113,3 +113,36 @@ def test_no_module_of_the_package_imports_itself_through_others():
     graph = {name: _imports(name, path, modules) for name, path in modules.items()}
     circles = _circles(graph)
     assert circles == [], "import circles: " + "; ".join(" -> ".join(c) for c in circles)
+
+
+#: Underscored names that are public by their owners' contract: a NamedTuple's own API, and os._exit.
+PUBLIC_BY_CONTRACT = {"_fields", "_field_defaults", "_replace", "_asdict", "_make", "_exit"}
+#: Private reads of another library's objects, each explained where it is made (cpython#83279).
+DOCUMENTED = {("dpefe/_src/experiments/backends.py", "process._threads_wakeups")}
+
+
+def private_reads(root: Path = SRC) -> list[str]:
+    """Every ``obj._name`` in the package where ``obj`` is not ``self`` or ``cls`` (and the name not a dunder)."""
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        relative = path.relative_to(root).as_posix()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.Attribute) or not node.attr.startswith("_") or node.attr.startswith("__"):
+                continue
+            if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
+                continue
+            read = f"{ast.unparse(node.value)}.{node.attr}"
+            if node.attr in PUBLIC_BY_CONTRACT or (relative, read) in DOCUMENTED:
+                continue
+            found.append(f"{relative}:{node.lineno} {read}")
+    return found
+
+
+def test_the_private_read_finder_sees_reads_of_other_objects_only(tmp_path):
+    (tmp_path / "m.py").write_text("def f(a):\n    self._x = a._y\n    return cls._z, a.__len__, b._fields\n")
+    assert private_reads(tmp_path) == ["m.py:2 a._y"]
+
+
+def test_no_module_reads_another_objects_private_attributes():
+    offenders = private_reads()
+    assert offenders == [], "private reads of other objects: " + "; ".join(offenders)

@@ -55,7 +55,7 @@ def test_copies_depend_on_their_own_seed_only():
     one = TabularEnv(task)
     first = one.reset(seed=8)[0]
     actions = np.random.default_rng(2).integers(3, size=(12, 3))
-    trail_many, trail_one = [int(many._copies.observation[1])], [first]
+    trail_many, trail_one = [int(many.copies.observation[1])], [first]
     for a in actions:
         trail_many.append(int(many.step(a)[0][1]))
     for a in actions[:, 1]:

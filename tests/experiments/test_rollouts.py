@@ -31,7 +31,7 @@ def _state(agent) -> dict[str, np.ndarray]:
     out = {"stream": _upcoming(agent.random)}
     if isinstance(agent, QLearningAgent):
         out.update(Q=agent.Q, obs=agent.obs)
-        out.update(zip(("next", "reward", "terminal", "tried", "num_tried"), agent._model(), strict=False))
+        out.update(zip(("next", "reward", "terminal", "tried", "num_tried"), agent.replay_model(), strict=False))
         return out
     if not isinstance(agent, AIFT1Agent | DPEFEAgent):
         return out
@@ -93,7 +93,7 @@ def _assert_same(batched, compiled) -> None:
             np.testing.assert_array_equal(b.preferences, c.preferences)
     state_b, state_c = _state(agent_b), _state(agent_c)
     for name, env in (("b", env_b), ("c", env_c)):
-        copies = env._copies
+        copies = env.copies
         state = state_b if name == "b" else state_c
         state.update({f"env.{k}": getattr(copies, k) for k in ("position", "observation", "goal", "elapsed")})
         state["env.stream"] = _upcoming(copies.streams)

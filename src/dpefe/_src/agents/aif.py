@@ -24,6 +24,7 @@ import numpy as np
 from .. import checks
 from ..checks import Choice
 from ..errors import ConfigError
+from ..kernels.records import AIFRuns
 from ..learning import update_desirability, z_learning_rate
 from ..maths import softmax
 from ..model import Dirichlet, FullyObserved, GenerativeModel
@@ -170,6 +171,12 @@ class AIFT1Agent(ActiveInferenceAgent):
         super().reset(observations, rows)
         self._last_obs[rows] = np.asarray(observations, dtype=np.intp).reshape(-1)
         self._last_reward[rows] = 0.0
+
+    def compiled_runs(self) -> AIFRuns:
+        """The per-run state the compiled rollout reads and updates in place (:class:`AIFRuns`)."""
+        return AIFRuns(
+            self.t, self.total_steps, self._drift, self.model_version, self.c, self._last_obs, self._last_reward
+        )
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
         cfg = self.config

@@ -158,11 +158,11 @@ class QLearningAgent(Agent):
         cfg = self.config
         self._kernels.q_learn(
             self.Q, rows, self.obs[rows], actions, rewards, next_obs, terminated, cfg.terminal_bootstrap,
-            cfg.step_size, cfg.discount, self._model(), self._replay_draws(rows),
+            cfg.step_size, cfg.discount, self.replay_model(), self._replay_draws(rows),
         )  # fmt: skip
         self.obs[rows] = next_obs
 
-    def _model(self) -> tuple:
+    def replay_model(self) -> tuple:
         """The last-outcome model (Dyna-Q); tables with no rows for Q-learning."""
         return self._no_model
 
@@ -207,7 +207,7 @@ class DynaQAgent(QLearningAgent):
         self._tried = np.zeros((N, O * U), dtype=np.intp)
         self.num_tried = np.zeros(N, dtype=np.intp)
 
-    def _model(self) -> tuple:
+    def replay_model(self) -> tuple:
         return (self.model_next, self.model_reward, self.model_terminal, self._tried, self.num_tried)
 
     def _replay_draws(self, rows: np.ndarray) -> np.ndarray:

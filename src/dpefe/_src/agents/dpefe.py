@@ -27,6 +27,7 @@ import numpy as np
 
 from .. import checks
 from ..checks import Choice
+from ..kernels.records import DPEFEPlans, DPEFERuns
 from ..maths import softmax
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import RunSeeds, SeedLike
@@ -179,10 +180,23 @@ class DPEFEAgent(ActiveInferenceAgent):
     def plan(self, rows: np.ndarray | None = None) -> np.ndarray:
         """The current tables ``G [k, T, U, S]`` of ``rows``, recomputed where the model changed since."""
         rows = self.rows(rows)
-        self._refresh_plans(rows)
+        self.refresh_plans(rows)
         return self._G[rows]
 
-    def _refresh_plans(self, rows: np.ndarray) -> None:
+    def compiled_runs(self) -> DPEFERuns:
+        """The per-run state the compiled rollout reads and updates in place (:class:`DPEFERuns`)."""
+        return DPEFERuns(
+            self.t, self.total_steps, self._drift, self.model_version, self.log_C, self._learned_goal, self._doubt
+        )
+
+    def compiled_plans(self, deciding: np.ndarray) -> DPEFEPlans:
+        """The plans and their clocks, allocated if need be, with ``deciding [N]`` (:class:`DPEFEPlans`)."""
+        if self._G is None:
+            self.refresh_plans(np.zeros(0, dtype=np.intp))
+        return DPEFEPlans(self._G, self._plan_version, self._clock, self._episode_start, deciding)
+
+    def refresh_plans(self, rows: np.ndarray) -> None:
+        """Plan again the runs ``rows`` whose plan was made on an older model (allocating the plans first)."""
         if self._G is None:
             self._G = np.zeros((self.num_runs, self._T, self.num_actions, self.num_states))
         stale = rows[self._plan_version[rows] != self.model_version[rows]]
@@ -213,7 +227,7 @@ class DPEFEAgent(ActiveInferenceAgent):
         self._episode_start[rows] = False
 
         # Under "episode", a table is only recomputed when a plan starts, never within it.
-        self._refresh_plans(rows if cfg.replan is not Replan.EPISODE else rows[restart])
+        self.refresh_plans(rows if cfg.replan is not Replan.EPISODE else rows[restart])
         p = self._softmax_actions(self._plan_values(rows, np.minimum(clock, T - 1)))
         p[clock >= T] = 1.0 / self.num_actions
         return p

@@ -124,7 +124,7 @@ class SparseEngine:
         return (self.qs, self.supp, self.nsupp, self.bg)
 
     @staticmethod
-    def _arrays(t: ColumnTable) -> tuple[np.ndarray, ...]:
+    def arrays(t: ColumnTable) -> tuple[np.ndarray, ...]:
         return (t.base, t.total, t.fill, t.idx, t.val)
 
     def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
@@ -147,7 +147,7 @@ class SparseEngine:
             stop = np.full(chunks, -1, dtype=np.int64)
             need = np.zeros(chunks, dtype=np.int64)
             self._k.observe(
-                rows, actions, obs, todo, self.belief, self._arrays(self.model), learn, self._arrays(counts),
+                rows, actions, obs, todo, self.belief, self.arrays(self.model), learn, self.arrays(counts),
                 self.lr, self.a_kind, self.a_rows, self.tol, change, stop, need,
             )  # fmt: skip
             stopped = stop >= 0
@@ -161,7 +161,7 @@ class SparseEngine:
     def end_episode(self, rows: np.ndarray) -> np.ndarray | None:
         if self.counts is None or self.refresh_each_step:
             return None
-        change = self._k.table_change(self._arrays(self.counts), self._arrays(self.model), rows, self.model.num_rows)
+        change = self._k.table_change(self.arrays(self.counts), self.arrays(self.model), rows, self.model.num_rows)
         self.model.assign(rows, self.counts.select(rows))
         return change
 
@@ -175,7 +175,7 @@ class SparseEngine:
         lik = self.likelihood
         lc = np.ascontiguousarray(log_c, dtype=float)
         eta = float(novelty) if self.counts is not None else 0.0
-        table, threads = self._arrays(self.model), self._threads()
+        table, threads = self.arrays(self.model), self._threads()
         self._k.one_step_efe(
             rows, self.belief, table, lc, log_of_c, lik.kind, lik.csc, lik.h, ambiguity, eta, threads, out
         )

@@ -103,8 +103,8 @@ class GridCopies:
 
         self._step = step_copies
         t = outcome_tables(task)
-        self._tables = tuple(np.ascontiguousarray(x) for x in (t.move_p, t.move_s, t.obs_p, t.obs_s))
-        self._on_observation = bool(t.terminate_on_observation)
+        self.tables = tuple(np.ascontiguousarray(x) for x in (t.move_p, t.move_s, t.obs_p, t.obs_s))
+        self.on_observation = bool(t.terminate_on_observation)
         self.task = task
         self.n = n
         self.streams: UniformStreams | None = None
@@ -158,7 +158,7 @@ class GridCopies:
         if active.size:
             u = self.streams.draw(active, size=STEP_DRAWS)
             self._step(
-                self._tables, self._on_observation, active, actions, u, self.position, self.observation, self.goal,
+                self.tables, self.on_observation, active, actions, u, self.position, self.observation, self.goal,
                 self.terminated,
             )  # fmt: skip
             self.elapsed[active] += 1

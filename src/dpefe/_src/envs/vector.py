@@ -67,8 +67,8 @@ class CopiesVectorEnv(gymnasium.vector.VectorEnv):
 
     def __init__(self, copies: Copies, num_envs: int, num_obs: int, num_actions: int, max_steps: int | None) -> None:
         self.num_envs = num_envs
-        self._copies = copies
-        self._max_steps = max_steps
+        self.copies = copies
+        self.max_steps = max_steps
         self.metadata = {"autoreset_mode": AutoresetMode.DISABLED, "render_modes": []}
         self.render_mode = None
         self.single_observation_space = spaces.Discrete(num_obs)
@@ -79,7 +79,7 @@ class CopiesVectorEnv(gymnasium.vector.VectorEnv):
     @property
     def seeds(self) -> tuple[int | None, ...]:
         """The seed each copy was last restarted with (``None`` before the first reset)."""
-        return tuple(self._copies.seeds)
+        return tuple(self.copies.seeds)
 
     def reset(
         self,
@@ -98,8 +98,8 @@ class CopiesVectorEnv(gymnasium.vector.VectorEnv):
             rows = np.arange(n)
             if checks.is_whole(seed):
                 super().reset(seed=int(seed))  # type: ignore[call-overload]
-        self._copies.reset(rows, [seeds[r] for r in rows])
-        return self._copies.observation.copy(), self._info()
+        self.copies.reset(rows, [seeds[r] for r in rows])
+        return self.copies.observation.copy(), self._info()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step with ``actions [N]``: ``(obs, rewards, terminated, truncated, info)``, arrays ``[N]``.
@@ -107,7 +107,7 @@ class CopiesVectorEnv(gymnasium.vector.VectorEnv):
         ``truncated`` is set when a copy's step count in its episode reaches the time-out (it may be set
         together with ``terminated``).
         """
-        c = self._copies
+        c = self.copies
         a = np.asarray(actions)
         if a.shape != (self.num_envs,) or not np.issubdtype(a.dtype, np.integer):
             raise InputError(
@@ -118,17 +118,17 @@ class CopiesVectorEnv(gymnasium.vector.VectorEnv):
         if a.min() < 0 or a.max() >= U:
             raise InputError("actions", f"expected actions in 0..{U - 1}, got {a.min()}..{a.max()}")
         rewards, stepped = c.step(a.astype(np.intp, copy=False))
-        if self._max_steps is not None:
-            c.truncated |= stepped & (c.elapsed >= self._max_steps)
+        if self.max_steps is not None:
+            c.truncated |= stepped & (c.elapsed >= self.max_steps)
         info = self._info()
         info["stepped"] = stepped
         return c.observation.copy(), rewards, c.terminated.copy(), c.truncated.copy(), info
 
     def _info(self) -> dict[str, Any]:
-        return {**self._copies.info(), "elapsed_steps": self._copies.elapsed.copy()}
+        return {**self.copies.info(), "elapsed_steps": self.copies.elapsed.copy()}
 
     def close_extras(self, **kwargs: Any) -> None:
-        close = getattr(self._copies, "close", None)
+        close = getattr(self.copies, "close", None)
         if close is not None:
             close()
 

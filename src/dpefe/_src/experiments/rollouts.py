@@ -48,14 +48,14 @@ class GridRollout:
 
         from ..kernels import rollout
 
-        self.env, self.agent, self.copies = env, agent, env._copies
+        self.env, self.agent, self.copies = env, agent, env.copies
         self.tally, self.heartbeat, self.actions = tally, heartbeat, actions
         self.rewards = np.zeros(agent.num_runs)
         self._k, self._threads = rollout, get_num_threads
         task = self.copies.task
         exp_goal, exp_penalty = np.exp(np.array([task.goal_reward, task.step_penalty], dtype=float))
         self._world = (
-            self.copies._on_observation, int(env._max_steps or 0), float(task.goal_reward), float(task.step_penalty),
+            self.copies.on_observation, int(env.max_steps or 0), float(task.goal_reward), float(task.step_penalty),
             float(exp_goal), float(exp_penalty),
         )  # fmt: skip
 
@@ -114,12 +114,10 @@ class AIFGridRollout(GridRollout):
     def _call(self, active: np.ndarray, budget: int, env: tuple, tally: tuple, out: tuple) -> None:
         agent, engine, copies = self.agent, self.agent.engine, self.copies
         counts = engine.counts if engine.counts is not None else engine.model
-        runs = (agent.t, agent.total_steps, agent._drift, agent.model_version, agent.c, agent._last_obs,
-                agent._last_reward)  # fmt: skip
         self._k.advance_aif_grid(
-            active, budget, self._threads(), engine.belief, engine._arrays(engine.model), engine._arrays(counts), runs,
-            self._settings, self._log_E, *self._likelihood, agent.random.arrays, env, copies._tables, self._world,
-            copies.streams.arrays, tally, out,
+            active, budget, self._threads(), engine.belief, engine.arrays(engine.model), engine.arrays(counts),
+            agent.compiled_runs(), self._settings, self._log_E, *self._likelihood, agent.random.arrays, env,
+            copies.tables, self._world, copies.streams.arrays, tally, out,
         )  # fmt: skip
 
 
@@ -142,13 +140,13 @@ class TabularGridRollout(GridRollout):
             float(cfg.epsilon), cfg.tie_break is TieBreak.RANDOM, bool(cfg.terminal_bootstrap), float(cfg.step_size),
             float(cfg.discount), int(getattr(cfg, "planning_steps", 0)),
         )  # fmt: skip
-        self._Q, self._obs, self._model = agent.Q, agent.obs, agent._model()
+        self._Q, self._obs, self._model = agent.Q, agent.obs, agent.replay_model()
 
     def _call(self, active: np.ndarray, budget: int, env: tuple, tally: tuple, out: tuple) -> None:
         copies = self.copies
         self._k.advance_tabular_grid(
             active, budget, self._threads(), self._kind, self._Q, self._obs, self._settings, self._model,
-            self.agent.random.arrays, env, copies._tables, self._world, copies.streams.arrays, tally, out,
+            self.agent.random.arrays, env, copies.tables, self._world, copies.streams.arrays, tally, out,
         )  # fmt: skip
 
 
@@ -172,21 +170,18 @@ class DPEFEGridRollout(GridRollout):
         )  # fmt: skip
         self._log_E = np.ascontiguousarray(agent.log_E, dtype=float)
         self._deciding = np.zeros(agent.num_runs, dtype=bool)
-        agent._refresh_plans(np.zeros(0, dtype=np.intp))  # allocates the plans G
 
     def _call(self, active: np.ndarray, budget: int, env: tuple, tally: tuple, out: tuple) -> None:
         agent, engine, copies = self.agent, self.agent.engine, self.copies
         counts = engine.counts if engine.counts is not None else engine.model
-        runs = (agent.t, agent.total_steps, agent._drift, agent.model_version, agent.log_C, agent._learned_goal,
-                agent._doubt)  # fmt: skip
-        plans = (agent._G, agent._plan_version, agent._clock, agent._episode_start, self._deciding)
         settings = (*self._settings, bool(agent.learns_goal), int(agent.config.goal_doubt), *self._constants)
+        plans = agent.compiled_plans(self._deciding)
         self._k.advance_dpefe_grid(
-            active, budget, self._threads(), engine.belief, engine._arrays(engine.model), engine._arrays(counts), runs,
-            plans, settings, self._log_E, engine.a_rows, agent.random.arrays, env, copies._tables, self._world,
-            copies.streams.arrays, tally, out,
+            active, budget, self._threads(), engine.belief, engine.arrays(engine.model), engine.arrays(counts),
+            agent.compiled_runs(), plans, settings, self._log_E, engine.a_rows, agent.random.arrays, env,
+            copies.tables, self._world, copies.streams.arrays, tally, out,
         )  # fmt: skip
 
     def _replan(self, rows: np.ndarray) -> None:
         if rows.size:
-            self.agent._refresh_plans(rows)
+            self.agent.refresh_plans(rows)
