@@ -90,10 +90,9 @@ class SparseEngine:
     def __init__(self, model: GenerativeModel, runs: int, *, refresh_each_step: bool, lr: float, tol: float):
         from numba import get_num_threads
 
-        from ..kernels import beliefs, streams
+        from ..kernels import streams
 
         self._threads = get_num_threads
-        self._k = beliefs
         self.sample = streams.sample_rows
         S = model.num_states
         self.lr, self.tol = float(lr), float(tol)
@@ -128,7 +127,9 @@ class SparseEngine:
         return (t.base, t.total, t.fill, t.idx, t.val)
 
     def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
-        self._k.reset(rows, obs, np.ascontiguousarray(prior), self.a_kind, self.a_rows, self.tol, self.belief)
+        from ..kernels import beliefs
+
+        beliefs.reset(rows, obs, np.ascontiguousarray(prior), self.a_kind, self.a_rows, self.tol, self.belief)
 
     def observe(
         self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray, *, learn: bool = True
@@ -138,6 +139,8 @@ class SparseEngine:
         The rows are stepped in parallel chunks; a chunk stops at a run whose count update needs more slots per
         column than the table has, and those runs are stepped again once the table has grown.
         """
+        from ..kernels import beliefs
+
         learn = learn and self.counts is not None
         counts = self.counts if learn else self.model
         change = np.zeros(rows.size)
@@ -146,7 +149,7 @@ class SparseEngine:
             chunks = max(1, min(todo.size, self._threads()))
             stop = np.full(chunks, -1, dtype=np.int64)
             need = np.zeros(chunks, dtype=np.int64)
-            self._k.observe(
+            beliefs.observe(
                 rows, actions, obs, todo, self.belief, self.arrays(self.model), learn, self.arrays(counts),
                 self.lr, self.a_kind, self.a_rows, self.tol, change, stop, need,
             )  # fmt: skip
@@ -159,9 +162,11 @@ class SparseEngine:
         return change if learn and self.refresh_each_step else None
 
     def end_episode(self, rows: np.ndarray) -> np.ndarray | None:
+        from ..kernels import beliefs
+
         if self.counts is None or self.refresh_each_step:
             return None
-        change = self._k.table_change(self.arrays(self.counts), self.arrays(self.model), rows, self.model.num_rows)
+        change = beliefs.table_change(self.arrays(self.counts), self.arrays(self.model), rows, self.model.num_rows)
         self.model.assign(rows, self.counts.select(rows))
         return change
 
@@ -171,19 +176,23 @@ class SparseEngine:
         """``G [k, U]``: risk plus ambiguity of each action's predicted belief, minus ``novelty`` times the novelty
         of a learned ``B``; ``log_c [N, O]`` (every run), or with ``log_of_c`` the positive values whose logarithms
         are the log-preferences."""
+        from ..kernels import beliefs
+
         out = np.empty((rows.size, self.model.cols[1]))
         lik = self.likelihood
         lc = np.ascontiguousarray(log_c, dtype=float)
         eta = float(novelty) if self.counts is not None else 0.0
         table, threads = self.arrays(self.model), self._threads()
-        self._k.one_step_efe(
+        beliefs.one_step_efe(
             rows, self.belief, table, lc, log_of_c, lik.kind, lik.csc, lik.h, ambiguity, eta, threads, out
         )
         return out
 
     def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        from ..kernels import beliefs
+
         out = np.empty((rows.size, G.shape[2]))
-        self._k.plan_efe(rows, self.belief, G, steps.astype(np.int64, copy=False), out)
+        beliefs.plan_efe(rows, self.belief, G, steps.astype(np.int64, copy=False), out)
         return out
 
     def dense_model(self, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -46,12 +46,10 @@ class GridRollout:
     def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
         from numba import get_num_threads
 
-        from ..kernels import rollout
-
         self.env, self.agent, self.copies = env, agent, env.copies
         self.tally, self.heartbeat, self.actions = tally, heartbeat, actions
         self.rewards = np.zeros(agent.num_runs)
-        self._k, self._threads = rollout, get_num_threads
+        self._threads = get_num_threads
         task = self.copies.task
         exp_goal, exp_penalty = np.exp(np.array([task.goal_reward, task.step_penalty], dtype=float))
         self._world = (
@@ -63,18 +61,20 @@ class GridRollout:
         """Advance the runs ``active`` until each has ended an episode, run short of uniforms or of slots, or taken
         its share of :data:`STEPS_PER_CALL`: ``(runs whose episode ended, (success, terminated, truncated) [N])``,
         as the runner's batch step returns them."""
-        copies, k = self.copies, self._k
+        from ..kernels import rollout
+
+        copies = self.copies
         env = (copies.position, copies.observation, copies.goal, copies.terminated, copies.truncated, copies.elapsed)
         tally = (self.tally.steps, self.tally.score, self.actions, self.rewards)
         out = tuple(np.zeros(active.size, dtype=np.int64) for _ in range(3))
         budget = max(16, STEPS_PER_CALL // active.size)
         self._call(active, budget, env, tally, out)
         status, taken, _ = out
-        self._replan(active[status == k.PLAN])
-        self.agent.random.refill(active[status == k.AGENT_STREAM])
-        copies.streams.refill(active[status == k.ENV_STREAM])
-        ended = active[status == k.ENDED]
-        grow = active[status == k.GROW]
+        self._replan(active[status == rollout.PLAN])
+        self.agent.random.refill(active[status == rollout.AGENT_STREAM])
+        copies.streams.refill(active[status == rollout.ENV_STREAM])
+        ended = active[status == rollout.ENDED]
+        grow = active[status == rollout.GROW]
         if grow.size:  # acted and moved; the agent's own observe grows the table and perceives
             term, trunc = copies.terminated[grow], copies.truncated[grow]
             self.agent.observe(self.actions[grow], copies.observation[grow], self.rewards[grow], term, trunc, grow)
@@ -112,9 +112,11 @@ class AIFGridRollout(GridRollout):
         self._log_E = np.ascontiguousarray(agent.log_E, dtype=float)
 
     def _call(self, active: np.ndarray, budget: int, env: tuple, tally: tuple, out: tuple) -> None:
+        from ..kernels import rollout
+
         agent, engine, copies = self.agent, self.agent.engine, self.copies
         counts = engine.counts if engine.counts is not None else engine.model
-        self._k.advance_aif_grid(
+        rollout.advance_aif_grid(
             active, budget, self._threads(), engine.belief, engine.arrays(engine.model), engine.arrays(counts),
             agent.compiled_runs(), self._settings, self._log_E, *self._likelihood, agent.random.arrays, env,
             copies.tables, self._world, copies.streams.arrays, tally, out,
@@ -127,15 +129,16 @@ class TabularGridRollout(GridRollout):
 
     def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
         from ..agents.baselines import RandomAgent, TieBreak, no_model
+        from ..kernels import rollout
 
         super().__init__(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
         if isinstance(agent, RandomAgent):
-            self._kind, self._settings = self._k.RANDOM, (0.0, False, False, 0.0, 0.0, 0)
+            self._kind, self._settings = rollout.RANDOM, (0.0, False, False, 0.0, 0.0, 0)
             self._Q, self._obs = np.zeros((0, 1, 1)), np.zeros(0, dtype=np.intp)
             self._model = no_model()
             return
         cfg = agent.config
-        self._kind = self._k.Q_LEARNING
+        self._kind = rollout.Q_LEARNING
         self._settings = (
             float(cfg.epsilon), cfg.tie_break is TieBreak.RANDOM, bool(cfg.terminal_bootstrap), float(cfg.step_size),
             float(cfg.discount), int(getattr(cfg, "planning_steps", 0)),
@@ -143,8 +146,10 @@ class TabularGridRollout(GridRollout):
         self._Q, self._obs, self._model = agent.Q, agent.obs, agent.replay_model()
 
     def _call(self, active: np.ndarray, budget: int, env: tuple, tally: tuple, out: tuple) -> None:
+        from ..kernels import rollout
+
         copies = self.copies
-        self._k.advance_tabular_grid(
+        rollout.advance_tabular_grid(
             active, budget, self._threads(), self._kind, self._Q, self._obs, self._settings, self._model,
             self.agent.random.arrays, env, copies.tables, self._world, copies.streams.arrays, tally, out,
         )  # fmt: skip
@@ -155,13 +160,14 @@ class DPEFEGridRollout(GridRollout):
 
     def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
         from ..agents.dpefe import BeyondHorizon, Replan
+        from ..kernels import rollout
         from ..maths import LOG_FLOOR
 
         super().__init__(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
         cfg, engine = agent.config, agent.engine
         learn = engine.counts is not None
-        replan = {Replan.RECEDING: self._k.RECEDING, Replan.MODEL_CHANGE: self._k.MODEL_CHANGE,
-                  Replan.EPISODE: self._k.EPISODE}[cfg.replan]  # fmt: skip
+        replan = {Replan.RECEDING: rollout.RECEDING, Replan.MODEL_CHANGE: rollout.MODEL_CHANGE,
+                  Replan.EPISODE: rollout.EPISODE}[cfg.replan]  # fmt: skip
         # The constants of ActiveInferenceAgent._learn_preferences, as numpy computes them there.
         self._constants = (float(-np.log(agent.num_obs)), float(np.log(np.maximum(np.array([0.0]), LOG_FLOOR))[0]))
         self._settings = (
@@ -172,11 +178,13 @@ class DPEFEGridRollout(GridRollout):
         self._deciding = np.zeros(agent.num_runs, dtype=bool)
 
     def _call(self, active: np.ndarray, budget: int, env: tuple, tally: tuple, out: tuple) -> None:
+        from ..kernels import rollout
+
         agent, engine, copies = self.agent, self.agent.engine, self.copies
         counts = engine.counts if engine.counts is not None else engine.model
         settings = (*self._settings, bool(agent.learns_goal), int(agent.config.goal_doubt), *self._constants)
         plans = agent.compiled_plans(self._deciding)
-        self._k.advance_dpefe_grid(
+        rollout.advance_dpefe_grid(
             active, budget, self._threads(), engine.belief, engine.arrays(engine.model), engine.arrays(counts),
             agent.compiled_runs(), plans, settings, self._log_E, engine.a_rows, agent.random.arrays, env,
             copies.tables, self._world, copies.streams.arrays, tally, out,

@@ -241,13 +241,9 @@ class TablePlanner:
     ) -> None:
         if len(table.cols) != 2:
             raise ModelError("B", f"a transition table has columns (S, U), got {table.cols}")
-        from ..kernels.plan import backward_induction, immediate_efe
-
         self.table = table
         self.likelihood = likelihood
         self.dirichlet = dirichlet
-        self._immediate = immediate_efe
-        self._backward = backward_induction
         self._memo = _TermMemo() if memo else None
 
     @property
@@ -272,6 +268,8 @@ class TablePlanner:
         ``novelty`` weighs the novelty of a learned ``B`` (ignored for a known one, which has none);
         ``table_rows`` names each run's matrix in the table (default: ``rows``, or 0 for a shared table).
         """
+        from ..kernels.plan import backward_induction, immediate_efe
+
         t, lik = self.table, self.likelihood
         if table_rows is None:
             table_rows = np.zeros(rows.size, dtype=np.int64) if t.runs == 1 else rows
@@ -282,8 +280,8 @@ class TablePlanner:
         eta = float(novelty) if self.dirichlet else 0.0
         distinct = np.unique(table_rows).size == table_rows.size  # each plan rewrites its row's memo
         memo = self._memo.arrays(t, table_rows, lc.shape[1]) if self._memo is not None and distinct else _NO_MEMO
-        self._immediate(arrays, table_rows, lc, lik.kind, lik.csc, lik.h, bool(ambiguity), eta, memo, immediate)
-        self._backward(arrays, table_rows, immediate, int(T), float(gamma), G, np.asarray(rows, dtype=np.int64))
+        immediate_efe(arrays, table_rows, lc, lik.kind, lik.csc, lik.h, bool(ambiguity), eta, memo, immediate)
+        backward_induction(arrays, table_rows, immediate, int(T), float(gamma), G, np.asarray(rows, dtype=np.int64))
 
 
 class _TermMemo:
