@@ -195,3 +195,23 @@ def test_a_shrunk_paper_experiment_runs_and_resumes(tmp_path):
     assert sorted(prefs) == [0, 1] and all(p.shape == (50,) and abs(p.sum() - 1) < 1e-9 for p in prefs.values())
     again = run_experiment(exp, store)
     assert again.made == {} and again.already == {"dpefe": 2, "aif-t1": 2}
+
+
+def test_a_request_is_resolved_into_experiments_with_its_fields_and_settings_applied():
+    from dpefe import ConfigError
+    from dpefe._src.experiments.request import requested_experiments
+
+    (one,) = requested_experiments(
+        None,
+        task={"env": "tmaze", "agents": ("dpefe", "random")},
+        fields={"seeds": 3, "name": "cue"},
+        settings=["episodes=4", "dpefe.alpha=16"],
+    )
+    assert (one.env, one.agents, one.seeds, one.name, one.episodes) == ("tmaze", ("dpefe", "random"), 3, "cue", 4)
+    assert one.options["dpefe"]["alpha"] == 16
+    named = requested_experiments("paper/stoch-21x21", task={}, fields={"seeds": 2})
+    assert named and all(e.seeds == 2 for e in named)
+    with pytest.raises(ConfigError, match="stochastic: is fixed by paper/stoch-21x21"):
+        requested_experiments("paper/stoch-21x21", task={"stochastic": True}, fields={})
+    with pytest.raises(ConfigError, match="experiment: 'paper/none' is neither"):
+        requested_experiments("paper/none", task={}, fields={})

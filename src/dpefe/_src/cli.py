@@ -134,9 +134,6 @@ def _add_backend(command) -> None:
 
 
 #: Options of ``dpefe run`` that describe the task and agents; a named experiment or TOML file fixes them.
-_TASK_OPTIONS = ("env", "stochastic", "noise", "goal_change", "agent", "model", "env_option")
-
-
 def _add_run(commands) -> None:
     """The ``run`` command and its options."""
     from .envs.maze import MAZE_NAMES
@@ -245,38 +242,35 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _experiments_of(args: argparse.Namespace) -> list:
-    """The experiments ``dpefe run`` was asked for, with the command line's settings applied."""
+    """The experiments ``dpefe run`` was asked for (:func:`~dpefe._src.experiments.request.requested_experiments`)."""
     from .errors import ConfigError
-    from .experiments.catalogue import CATALOGUE, paper_experiments
-    from .experiments.config import Experiment, load_toml, parse_setting
+    from .experiments.config import parse_setting
+    from .experiments.request import requested_experiments
 
-    given = [o for o in _TASK_OPTIONS if getattr(args, o) is not None]
-    if args.experiment is None:
-        fields = {"env": args.env or "maze-11x11", "stochastic": bool(args.stochastic), "noise": args.noise or "paper"}
-        fields.update(goal_change_every=args.goal_change, agents=args.agent or ("dpefe",), model=args.model)
-        fields["env_options"] = dict(parse_setting(text) for text in args.env_option or ())
-        experiments = [Experiment.from_mapping(fields)]
-    elif given:
-        raise ConfigError(given[0].replace("_", "-"), f"is fixed by {args.experiment}; use --set to change a field")
-    elif args.experiment in CATALOGUE:
-        experiments = paper_experiments(args.experiment, args.preset or "paper")
-    elif args.experiment.endswith(".toml") or Path(args.experiment).is_file():
-        experiments = load_toml(args.experiment)
-    else:
-        raise ConfigError("experiment", f"{args.experiment!r} is neither a named experiment nor a TOML file")
-    overrides = {
-        k: v
-        for k, v in (
+    task = {
+        option: value
+        for option, value in (
+            ("env", args.env), ("stochastic", args.stochastic), ("noise", args.noise),
+            ("goal_change_every", args.goal_change), ("agents", args.agent), ("model", args.model),
+            ("env_options", None if args.env_option is None else dict(map(parse_setting, args.env_option))),
+        )
+        if value is not None
+    }  # fmt: skip
+    fields = {
+        field: value
+        for field, value in (
             ("preset", args.preset), ("seeds", args.seeds), ("seed_start", args.seed_start),
             ("episodes", args.episodes), ("horizon", args.horizon), ("batch_size", args.batch_size),
             ("name", args.name),
         )
-        if v is not None
+        if value is not None
     }  # fmt: skip
-    if "name" in overrides and len(experiments) > 1:
-        raise ConfigError("name", f"{args.experiment} holds {len(experiments)} experiments; --name names one")
+    if args.experiment is not None and task:  # named by the flag the user typed
+        flag = {"goal_change_every": "goal-change", "agents": "agent", "env_options": "env-option"}
+        first = next(iter(task))
+        raise ConfigError(flag.get(first, first), f"is fixed by {args.experiment}; use --set to change a field")
     settings = [*([f"si-dpefe.depth={args.depth}"] if args.depth is not None else []), *args.settings]
-    return [Experiment.from_mapping({**e.to_mapping(), **overrides}).with_settings(settings) for e in experiments]
+    return requested_experiments(args.experiment, task=task, fields=fields, settings=settings)
 
 
 class _Bar:

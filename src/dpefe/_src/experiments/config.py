@@ -207,9 +207,10 @@ class Experiment:
             values["agents"] = tuple(values["agents"])
         return cls(**values)
 
-    def with_settings(self, settings: Sequence[str]) -> Experiment:
-        """This experiment with ``field=value`` or ``agent.option=value`` settings (``--set``) applied."""
-        fields = self.to_mapping()
+    def with_settings(self, settings: Sequence[str], **replaced: Any) -> Experiment:
+        """This experiment with the fields ``replaced``, then the ``field=value`` or ``agent.option=value``
+        settings (``--set``) applied, built and checked once."""
+        fields = {**self.to_mapping(), **replaced}
         options = {a: dict(o) for a, o in self.options.items()}
         env_options = dict(self.env_options)
         for text in settings:
