@@ -187,37 +187,41 @@ CONSOLE_SCRIPT = [sys.executable, "-c", "import sys, dpefe_cli; sys.exit(dpefe_c
 STATUS = {signal.SIGTERM: (143, "terminated"), signal.SIGINT: (130, "interrupted")}
 
 
-def _ray_processes() -> set[int]:
-    """Live processes of Ray (its workers, raylet, GCS and agents), from /proc."""
-    found = set()
+def _command_lines() -> dict[int, bytes]:
+    """Each process's command line, from /proc."""
+    lines = {}
     for entry in os.listdir("/proc"):
         if entry.isdigit():
-            try:
+            with contextlib.suppress(OSError):
                 with open(f"/proc/{entry}/cmdline", "rb") as f:
-                    line = f.read()
-            except OSError:
-                continue
-            if (line.startswith(b"ray::") or b"raylet" in line or b"gcs_server" in line) and _running(int(entry)):
-                found.add(int(entry))
-    return found
+                    lines[int(entry)] = f.read()
+    return lines
+
+
+def _ray_processes() -> set[int]:
+    """Live processes of Ray (its workers, raylet, GCS and agents)."""
+    return {
+        pid
+        for pid, line in _command_lines().items()
+        if (line.startswith(b"ray::") or b"raylet" in line or b"gcs_server" in line) and _running(pid)
+    }
 
 
 def _stop(tmp_path, toml, backend: str, number: int, when) -> tuple[subprocess.CompletedProcess, set[int]]:
     """Start the sweep (40 episodes a run) in its own session, wait until ``when(pid)`` holds, send ``number`` to the
-    command, and return its outcome and the Ray processes it left behind."""
+    command, and return its outcome and the processes of its own (Ray's among them) it left behind: its
+    descendants when the signal was sent, still alive 15 s after it ended (other Ray processes on the machine, an
+    orphan of an earlier SIGKILL trial say, are not its own)."""
     argv = [*CONSOLE_SCRIPT, *_command(toml, tmp_path, backend)[3:], "--set", "episodes=40"]
-    before = _ray_processes()
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.time() + 120
     while not when(proc.pid) and proc.poll() is None and time.time() < deadline:
         time.sleep(0.02)
     assert proc.poll() is None, "the command ended before the signal"
+    family = _descendants(proc.pid)
     proc.send_signal(number)
     err = proc.communicate(timeout=120)[1]
-    deadline = time.time() + 15
-    while _ray_processes() - before and time.time() < deadline:
-        time.sleep(0.1)
-    return subprocess.CompletedProcess(argv, proc.returncode, "", err), _ray_processes() - before
+    return subprocess.CompletedProcess(argv, proc.returncode, "", err), _wait_gone(family, 15)
 
 
 def _runs_in_flight(out):
@@ -246,7 +250,7 @@ def test_a_signal_while_runs_are_in_flight_ends_in_one_line_and_marks_them_stopp
     status, word = STATUS[number]
     lines = done.stderr.strip().splitlines()
     assert done.returncode == status and len(lines) == 1 and lines[0].startswith(f"dpefe: {word};"), lines
-    assert left == set(), f"Ray processes left running: {sorted(left)}"
+    assert left == set(), f"processes of the command left running: {sorted(left)}"
     _consistent(tmp_path / "results.sqlite", episodes=40)
     with sqlite3.connect(tmp_path / "results.sqlite") as db:
         statuses = dict(db.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
@@ -274,7 +278,7 @@ def test_a_signal_while_ray_starts_ends_in_one_line_and_leaves_no_ray_process(tm
     status, word = STATUS[number]
     lines = done.stderr.strip().splitlines()
     assert done.returncode == status and len(lines) == 1 and lines[0].startswith(f"dpefe: {word}"), lines
-    assert left == set(), f"Ray processes left running: {sorted(left)}"
+    assert left == set(), f"processes of the command left running: {sorted(left)}"
     tally(f"{signal.Signals(number).name} while Ray was starting: one line, no Ray process left")
 
 
@@ -329,17 +333,7 @@ def test_a_ray_worker_killed_mid_task_is_retried_and_its_runs_written_once(tmp_p
 
 def _ray_task_workers() -> list[int]:
     """The pids of Ray worker processes executing a batch (their title names the task)."""
-    found = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            try:
-                with open(f"/proc/{entry}/cmdline", "rb") as f:
-                    title = f.read()
-            except OSError:
-                continue
-            if title.startswith(b"ray::_ray_work"):
-                found.append(int(entry))
-    return found
+    return [pid for pid, title in _command_lines().items() if title.startswith(b"ray::_ray_work")]
 
 
 @pytest.mark.parametrize("workers", [1, 3])

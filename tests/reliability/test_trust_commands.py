@@ -164,30 +164,28 @@ def refused(code: int, err: str, *words: str) -> bool:
     )
 
 
-def corridor(path, **edit) -> None:
-    """A corridor of 5 states as a model file, with ``edit`` replacing any of its arrays."""
-    S = 5
+def _corridor_B(S: int = 5) -> np.ndarray:
+    """``B [S, S, 2]`` of a corridor: action 0 steps left, action 1 right, the last state absorbing."""
     B = np.zeros((S, S, 2))
     for s in range(S):
         B[max(s - 1, 0), s, 0] = 1.0
         B[min(s + 1, S - 1), s, 1] = 1.0
     B[:, S - 1, :] = 0.0
     B[S - 1, S - 1, :] = 1.0
-    D = np.zeros(S)
+    return B
+
+
+def corridor(path, **edit) -> None:
+    """A corridor of 5 states as a model file, with ``edit`` replacing any of its arrays."""
+    D = np.zeros(5)
     D[0] = 1.0
-    m = GenerativeModel.create(np.eye(S), B, D=D)
-    arrays = {"A": m.dense_A(), "B": m.dense_B(), "D": m.D, "goals": [S - 1], "max_steps": 20}
+    m = GenerativeModel.create(np.eye(5), _corridor_B(), D=D)
+    arrays = {"A": m.dense_A(), "B": m.dense_B(), "D": m.D, "goals": [4], "max_steps": 20}
     np.savez(path, **{**arrays, **edit})
 
 
 def _edited_B():
-    S = 5
-    B = np.zeros((S, S, 2))
-    for s in range(S):
-        B[max(s - 1, 0), s, 0] = 1.0
-        B[min(s + 1, S - 1), s, 1] = 1.0
-    B[:, S - 1, :] = 0.0
-    B[S - 1, S - 1, :] = 1.0
+    B = _corridor_B()
     B[:, 1, 1] = [0.0, 0.5, 0.5, 0.0, 0.0]  # one column: the right step from state 1 slips half the time
     return B
 
