@@ -254,7 +254,8 @@ class Experiment:
         """The task: a grid world (:class:`GridTask`) or another :class:`~dpefe._src.experiments.tasks.Task`.
 
         Built once per experiment and kept (a pickled experiment carries it to the workers): a model file is read
-        once, so the rows come from the arrays whose digest the store keeps, even if the file changes mid-run.
+        once, so the rows come from the arrays whose digest the store keeps, even if the file changes mid-run. To
+        read an edited file, make a new ``Experiment`` (each ``dpefe run`` does).
         """
         return self.resolved("task", self._build_task)
 
