@@ -263,7 +263,7 @@ class TablePlanner:
         novelty: float = 0.0,
         table_rows: np.ndarray | None = None,
     ) -> None:
-        """Write the plans of runs ``rows`` (``log_c [k, O]``) to ``G[rows]`` ``[., T, U, S]``.
+        """Write the plans of runs ``rows`` (``log_c [R, O]``, ``R`` runs) to ``G[rows]`` ``[., T, U, S]``.
 
         ``novelty`` weighs the novelty of a learned ``B`` (ignored for a known one, which has none);
         ``table_rows`` names each run's matrix in the table (default: ``rows``, or 0 for a shared table).
@@ -342,9 +342,9 @@ class _DensePlanner:
             run = _as_slice(part)  # a view, not a copy, for consecutive runs
             B = self.B[run]
             A = self.A if self.A is None or self.A.ndim == 2 else self.A[run]
-            step = np.ascontiguousarray(np.moveaxis(B, -1, -3).swapaxes(-1, -2))  # [k, U, S, S']
+            step = np.ascontiguousarray(np.moveaxis(B, -1, -3).swapaxes(-1, -2))  # [R, U, S, S']
 
-            def expected_next(v: np.ndarray, step=step) -> np.ndarray:  # sum_s' B[s', s, u] v[s']: [k, U, S]
+            def expected_next(v: np.ndarray, step=step) -> np.ndarray:  # sum_s' B[s', s, u] v[s']: [R, U, S]
                 return (step @ v[:, None, :, None])[..., 0]
 
             immediate = column_efe(A, B, log_c[i : i + chunk], ambiguity=ambiguity)
@@ -353,7 +353,7 @@ class _DensePlanner:
             G[part] = backward_recursion(expected_next, immediate, T, gamma)
 
     def _novelty(self, run, A: np.ndarray | None, B: np.ndarray) -> np.ndarray:
-        """The novelty of every column of the runs ``run`` (``A``, ``B`` their means): ``[k, U, S]``."""
+        """The novelty of every column of the runs ``run`` (``A``, ``B`` their means): ``[R, U, S]`` (``R`` runs)."""
         W_a = W_b = None
         if self.a_total is not None:
             a_total = self.a_total if self.a_total.ndim == 1 else self.a_total[run]
