@@ -79,9 +79,9 @@ _LAZY: dict[str, tuple[str, str]] = {
     "run_experiment": ("dpefe._src.experiments.orchestration", "run_experiment"),
     "run_seeds": ("dpefe._src.experiments.runner", "run_seeds"),
     "run_batch": ("dpefe._src.experiments.runner", "run_batch"),
-    "RunResult": ("dpefe._src.experiments.runner", "RunResult"),
+    "RunResult": ("dpefe._src.experiments.results", "RunResult"),
     "ResultsStore": ("dpefe._src.experiments.store", "ResultsStore"),
-    "EpisodeRow": ("dpefe._src.experiments.store", "EpisodeRow"),
+    "EpisodeRow": ("dpefe._src.experiments.results", "EpisodeRow"),
     "AgentSummary": ("dpefe._src.experiments.summary", "AgentSummary"),
     "summarise": ("dpefe._src.experiments.summary", "summarise"),
 }

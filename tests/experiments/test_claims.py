@@ -28,7 +28,8 @@ from dpefe._src.experiments.report import (
     unfinished_section,
     write_report,
 )
-from dpefe._src.experiments.store import EpisodeRow, ResultsStore
+from dpefe._src.experiments.results import EpisodeRow
+from dpefe._src.experiments.store import ResultsStore
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "published" / "scores.json"
 SEEDS, EPISODES = 8, 50

@@ -9,7 +9,8 @@ from dpefe import ConfigError, load_maze
 from dpefe._src.experiments import figures
 from dpefe._src.experiments.catalogue import COMPLEXITY, paper_experiments
 from dpefe._src.experiments.orchestration import run_experiment
-from dpefe._src.experiments.store import EpisodeRow, ResultsStore
+from dpefe._src.experiments.results import EpisodeRow
+from dpefe._src.experiments.store import ResultsStore
 from dpefe._src.experiments.summary import summarise
 
 MAZE = load_maze("maze-11x11")

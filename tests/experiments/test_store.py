@@ -3,7 +3,8 @@ import sqlite3
 import pytest
 
 from dpefe import ConfigError
-from dpefe._src.experiments.store import STORE_NAME, EpisodeRow, ResultsStore
+from dpefe._src.experiments.results import EpisodeRow
+from dpefe._src.experiments.store import STORE_NAME, ResultsStore
 
 
 def _rows(n):

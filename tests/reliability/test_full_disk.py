@@ -23,7 +23,8 @@ import pytest
 
 from dpefe._src.experiments.catalogue import COMPLEXITY
 from dpefe._src.experiments.reproduction import reproduction_plan
-from dpefe._src.experiments.store import STORE_NAME, EpisodeRow, ResultsStore
+from dpefe._src.experiments.results import EpisodeRow
+from dpefe._src.experiments.store import STORE_NAME, ResultsStore
 
 RUN = ["run", "--agent", "random", "--episodes", "1", "--backend", "serial", "--quiet"]
 REPRODUCE = ["reproduce", "--quick", "--backend", "serial", "--quiet"]

@@ -25,7 +25,7 @@ from ..checks import Choice
 from ..errors import ConfigError
 from ..seeds import RunSeeds
 from .config import Experiment, Unit
-from .runner import RunResult
+from .results import RunResult
 
 __all__ = ["Backend", "Batch", "Progress", "run_batch_of", "execute", "default_workers"]
 

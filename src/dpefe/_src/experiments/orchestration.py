@@ -11,7 +11,7 @@ from ..errors import ExperimentFailed, stop_reason
 from .agents import build_agent
 from .backends import Backend, Batch, Progress, check_backend, default_workers, execute
 from .config import Experiment, Unit
-from .runner import RunResult
+from .results import RunResult
 from .store import ResultsStore
 
 __all__ = ["run_experiment", "run_experiments", "plan_batches", "Outcome", "check_units"]

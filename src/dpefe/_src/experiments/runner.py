@@ -11,30 +11,16 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..agents.protocol import Agent
 from ..errors import ConfigError
 from ..seeds import RunSeeds
+from .results import EpisodeRow, RunResult
 from .rollouts import compiled_rollout
-from .store import EpisodeRow
 
 __all__ = ["run_batch", "run_seeds", "RunResult"]
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """One finished run: its episodes, its share of the batch's wall time (each stretch of the batch's wall time
-    split evenly among the runs still running then, so that a batch's runs add up to its wall time), its
-    agent-steps and (if kept) the agent's final preference ``C [O]``."""
-
-    seed: int
-    episodes: list[EpisodeRow]
-    seconds: float
-    steps: int = 0
-    preferences: np.ndarray | None = None
 
 
 #: Seconds between two calls of ``on_steps``.

@@ -27,7 +27,6 @@ import json
 import sqlite3
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -35,8 +34,9 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..version import __version__
+from .results import EpisodeRow, RunResult
 
-__all__ = ["ResultsStore", "EpisodeRow", "STORE_NAME"]
+__all__ = ["ResultsStore", "STORE_NAME"]
 
 STORE_NAME = "results.sqlite"
 
@@ -104,20 +104,6 @@ _RUN_COLUMNS = {
 }
 #: Columns added to ``episodes`` since its first form (NULL in old rows: not recorded).
 _EPISODE_COLUMNS = {"terminated": "INTEGER", "truncated": "INTEGER"}
-
-
-@dataclass(frozen=True)
-class EpisodeRow:
-    """One episode of one run."""
-
-    episode: int
-    steps: int
-    score: float
-    reached_goal: bool
-    goal: int | None = None
-    start: int | None = None
-    terminated: bool | None = None
-    truncated: bool | None = None
 
 
 class ResultsStore:
@@ -311,10 +297,15 @@ class ResultsStore:
             _insert_run(db, experiment, agent, seed, episodes, seconds, preset, config, steps, preferences)
 
     def write_runs(
-        self, experiment: str, agent: str, runs: Iterable, *, preset: str = "paper", config: dict | None = None
+        self,
+        experiment: str,
+        agent: str,
+        runs: Iterable[RunResult],
+        *,
+        preset: str = "paper",
+        config: dict | None = None,
     ) -> None:
-        """Write finished runs of one unit (each with ``seed``, ``episodes``, ``seconds``, ``steps`` and
-        ``preferences``, as a :class:`~dpefe.RunResult`) in one transaction over one connection."""
+        """Write finished runs of one unit in one transaction over one connection."""
         with self._connect() as db:
             for r in runs:
                 _insert_run(
