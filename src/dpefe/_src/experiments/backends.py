@@ -101,15 +101,20 @@ def check_backend(
     Raises:
         ConfigError: naming ``backend``, ``workers`` or ``address``.
     """
+    backend, workers = _checked_options(backend, workers, address)
+    if address is not None:
+        _check_reachable(address)
+    return backend, workers
+
+
+def _checked_options(backend: Backend | str, workers: int | None, address: str | None) -> tuple[Backend, int | None]:
     from .. import checks
 
     backend = checks.choice("backend", backend, Backend)
     if workers is not None:
         workers = checks.whole_number("workers", workers, low=1, high=4096)
-    if address is not None:
-        if backend is not Backend.RAY:
-            raise ConfigError("address", "is an option of the ray backend (--backend ray)")
-        _check_reachable(address)
+    if address is not None and backend is not Backend.RAY:
+        raise ConfigError("address", "is an option of the ray backend (--backend ray)")
     return backend, workers
 
 
@@ -129,7 +134,7 @@ def execute(
         workers: processes of the ``process`` backend, or CPUs of a local Ray instance (default: all cores).
         address: the Ray cluster to join (``ray`` backend; default: start a local instance).
     """
-    backend, workers = check_backend(backend, workers, address)
+    backend, workers = _checked_options(backend, workers, address)  # the address is tried by check_backend
     progress = progress or Progress()
     if backend is Backend.SERIAL or not batches:
         for batch in batches:

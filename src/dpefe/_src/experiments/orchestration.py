@@ -162,7 +162,7 @@ class _Writer:
         why = stop_reason(exc) if isinstance(exc, KeyboardInterrupt) else f"{type(exc).__name__}: {exc}"
         self.store.mark_stopped(
             ((b.experiment.label, b.unit.label, s) for b in batches if id(b) not in self.ended for s in b.seeds),
-            why.strip().splitlines()[0] if why.strip() else type(exc).__name__,
+            why.splitlines()[0],
         )
 
     def error(self, batch: Batch, exc: BaseException) -> None:

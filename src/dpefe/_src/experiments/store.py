@@ -252,8 +252,9 @@ class ResultsStore:
             )
 
     def mark_stopped(self, runs: Iterable[tuple[str, str, int]], how: str) -> None:
-        """Record that the runs ``(experiment, agent, seed)``, still ``running``, were stopped by the command's
-        ``how`` ("interrupted", "terminated"): status ``stopped``, run again on resuming."""
+        """Record that the runs ``(experiment, agent, seed)``, still ``running``, were stopped, ``how`` saying why
+        ("interrupted", "terminated", or the first line of the error that stopped the command): status
+        ``stopped``, run again on resuming."""
         with self._connect() as db:
             db.executemany(
                 "UPDATE runs SET status = 'stopped', error = ? WHERE experiment = ? AND agent = ? AND seed = ? "
