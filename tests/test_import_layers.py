@@ -1,6 +1,11 @@
-"""No import circles among the package's modules: each module's imports, at the top or inside a function, are read
-from its source (those under ``if TYPE_CHECKING:`` are for annotations only and never run), and any strongly
-connected set of more than one module fails, listing its modules."""
+"""The layering of the package, read from its source:
+
+- no import circles among its modules (each module's imports, at the top or inside a function; those under
+  ``if TYPE_CHECKING:`` are for annotations only and never run): any strongly connected set of more than one
+  module fails, listing its modules;
+- no module reads another object's private attributes;
+- no compiled function takes more than 8 parameters (the rest travel in the named records of kernels/records.py).
+"""
 
 from __future__ import annotations
 
@@ -146,3 +151,35 @@ def test_the_private_read_finder_sees_reads_of_other_objects_only(tmp_path):
 def test_no_module_reads_another_objects_private_attributes():
     offenders = private_reads()
     assert offenders == [], "private reads of other objects: " + "; ".join(offenders)
+
+
+#: The most parameters a compiled function takes: more are grouped in the named records of kernels/records.py.
+MOST_PARAMETERS = 8
+
+
+def compiled_signatures(root: Path = SRC) -> list[tuple[int, str]]:
+    """``(parameters, "file:line name")`` of every function decorated with numba's ``njit`` in the package."""
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        relative = path.relative_to(root).as_posix()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.FunctionDef):
+                continue
+            decorators = [d.func if isinstance(d, ast.Call) else d for d in node.decorator_list]
+            if any(isinstance(d, ast.Name) and d.id == "njit" for d in decorators):
+                count = len(node.args.posonlyargs) + len(node.args.args) + len(node.args.kwonlyargs)
+                found.append((count, f"{relative}:{node.lineno} {node.name}"))
+    return found
+
+
+def test_the_signature_reader_counts_the_parameters_of_compiled_functions_only(tmp_path):
+    source = "@njit(cache=True)\ndef f(a, b, *, c):\n    pass\n\n@njit\ndef g():\n    pass\n\ndef h(x):\n    pass\n"
+    (tmp_path / "k.py").write_text(source)
+    assert compiled_signatures(tmp_path) == [(3, "k.py:2 f"), (0, "k.py:6 g")]
+
+
+def test_no_compiled_function_takes_more_than_eight_parameters():
+    found = compiled_signatures()
+    assert len(found) > 50  # the kernels were found
+    wide = [f"{where} ({count})" for count, where in found if count > MOST_PARAMETERS]
+    assert wide == [], "compiled functions with more than 8 parameters: " + "; ".join(wide)

@@ -15,6 +15,7 @@ from dpefe._src.efe import novelty_weights
 from dpefe._src.envs.rules import outcome_tables, step_cells
 from dpefe._src.kernels.grid import step_copies
 from dpefe._src.kernels.novelty import column_novelty, digamma
+from dpefe._src.kernels.records import CopyState
 from dpefe._src.kernels.streams import sample_rows
 from dpefe._src.kernels.vexp import EXP_NEG_LIMIT, exp_neg
 from dpefe._src.seeds import sample_categorical
@@ -48,9 +49,8 @@ def test_the_compiled_grid_step_is_the_numpy_rule(variant):
     want = step_cells(task, pos, actions, u[:, 0], u[:, 1], goals)
     position, observation, terminated = pos.copy(), np.zeros(N, dtype=np.int64), np.zeros(N, dtype=bool)
     tables = tuple(np.ascontiguousarray(x) for x in (t.move_p, t.move_s, t.obs_p, t.obs_s))
-    step_copies(
-        tables, bool(t.terminate_on_observation), np.arange(N), actions, u, position, observation, goals, terminated
-    )
+    state = CopyState(position, observation, goals, terminated, np.zeros(N, dtype=bool), np.zeros(N, dtype=np.int64))
+    step_copies(tables, bool(t.terminate_on_observation), np.arange(N), actions, u, state)
     np.testing.assert_array_equal(position, want[0])
     np.testing.assert_array_equal(observation, want[1])
     np.testing.assert_array_equal(terminated, want[2])

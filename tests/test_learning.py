@@ -207,3 +207,31 @@ def test_update_desirability_batched_equals_single_rows():
     r0[1] = (1 - eta2) * r0[1] + eta2 * math.exp(0.5) * r0[1]
     r0[2] = (1 - eta3) * r0[2] + eta3 * math.e * r0[0]
     np.testing.assert_allclose(c[0], r0, rtol=1e-14)
+
+
+def test_the_agents_compiled_z_learning_rule_is_the_dense_equation():
+    """AIF (T = 1)'s one rule (kernels/rules.learn_desirability) against eq. 36-37 in numpy: each step updates
+    ``c(o_t)`` with ``exp(r_t)`` of the reward that came with ``o_t`` and ``eta = e / (e + t)``; a terminal outcome's
+    desirability is ``exp(r)``, set first."""
+    from dpefe._src.kernels.records import Desirability, ZRule
+    from dpefe._src.kernels.rules import learn_desirability
+
+    rng = np.random.default_rng(4)
+    N, O, e = 3, 5, 7.0
+    c, want = np.ones((N, O)), np.ones((N, O))
+    last, last_r = np.zeros(N, dtype=np.intp), np.zeros(N)
+    state = Desirability(c, last.copy(), np.ones(N))
+    steps = np.zeros(N, dtype=np.int64)
+    rule = ZRule(e, False, float(np.exp(np.ones(1))[0]))
+    rows = np.arange(N)
+    for t in range(1, 40):
+        obs = rng.integers(0, O, N)
+        rewards = rng.choice([-0.5, 0.0, 2.0], N)
+        ended = rng.random(N) < 0.2
+        steps[:] = t
+        learn_desirability(rows, obs, rewards, ended, np.exp(rewards), state, steps, rule)
+        want[rows[ended], obs[ended]] = np.exp(rewards[ended])
+        update_desirability(want, last, obs, last_r, z_learning_rate(e, np.full(N, t)), rows)
+        last, last_r = obs, rewards
+        np.testing.assert_allclose(c, want, rtol=1e-14)
+    np.testing.assert_array_equal(state.last_obs, last)

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 
 from dpefe import ConfigError, GridWorldVectorEnv, build_agent, paper_task, run_batch
+from dpefe._src.agents import rollouts
 from dpefe._src.agents.aif import AIFT1Agent
 from dpefe._src.agents.baselines import QLearningAgent
 from dpefe._src.agents.dpefe import DPEFEAgent
-from dpefe._src.experiments import rollouts
 from dpefe._src.kernels import rollout as kernel
 from dpefe._src.seeds import RunSeeds
 
@@ -28,25 +28,26 @@ SEEDS = [3, 8, 21, 40, 77]
 
 
 def _state(agent) -> dict[str, np.ndarray]:
+    """Every array of the agent's compiled state (beliefs, tables, counters, desirabilities, goals, plans, Q tables,
+    Dyna-Q's model; the random streams as their next numbers), by its path in the record."""
     out = {"stream": _upcoming(agent.random)}
-    if isinstance(agent, QLearningAgent):
-        out.update(Q=agent.Q, obs=agent.obs)
-        out.update(zip(("next", "reward", "terminal", "tried", "num_tried"), agent.replay_model(), strict=False))
+    if not isinstance(agent, QLearningAgent | AIFT1Agent | DPEFEAgent):
         return out
-    if not isinstance(agent, AIFT1Agent | DPEFEAgent):
-        return out
-    engine = agent.engine
-    tables = {"model": engine.model, "counts": engine.counts}
-    out.update({f"{name}.{part}": getattr(t, part) for name, t in tables.items() if t is not None for part in
-                ("base", "total", "fill", "idx", "val")})  # fmt: skip
-    for name in ("qs", "supp", "nsupp", "bg"):
-        out[name] = getattr(engine, name)
-    names = ("t", "total_steps", "model_version", "_drift", "log_C")
-    names += ("c", "_last_obs", "_last_reward") if isinstance(agent, AIFT1Agent) else (
-        "_G", "_plan_version", "_clock", "_episode_start", "plans_computed", "_learned_goal", "_doubt")  # fmt: skip
-    for name in names:
-        out[name] = getattr(agent, name)
+    out.update(_arrays(agent.compiled_state()._replace(stream=())))
+    if isinstance(agent, DPEFEAgent):
+        out["plans_computed"] = agent.plans_computed
     return out
+
+
+def _arrays(record, prefix: str = "") -> dict[str, np.ndarray]:
+    if isinstance(record, np.ndarray):
+        return {prefix: record}
+    if not isinstance(record, tuple):
+        return {}
+    names = getattr(record, "_fields", range(len(record)))
+    return {
+        k: v for name, part in zip(names, record, strict=True) for k, v in _arrays(part, f"{prefix}.{name}").items()
+    }
 
 
 def _upcoming(streams) -> np.ndarray:
@@ -215,6 +216,52 @@ def test_a_run_is_the_same_alone_and_in_a_batch_on_the_compiled_rollout():
     _, (alone, _, _) = _both(task, 5, seeds=[21])
     _, (batch, _, _) = _both(task, 5)
     assert alone[0].episodes == batch[SEEDS.index(21)].episodes
+
+
+@pytest.mark.parametrize("agent", ["aif-t1", "dpefe", "dyna-q"])
+def test_the_rows_do_not_depend_on_how_many_threads_step_the_runs(agent, monkeypatch):
+    """The compiled rollout steps chunks of runs in threads, one chunk per thread of numba's count: one thread and
+    three give the same rows and the same state, run for run."""
+    import numba
+
+    task = paper_task("maze-11x11", stochastic=True, max_steps=200)
+    results = {}
+    for threads in (1, 3):
+        monkeypatch.setattr(numba, "get_num_threads", lambda threads=threads: threads)
+        made = build_agent(agent, task, SEEDS, preset="paper")
+        env = GridWorldVectorEnv(task, len(SEEDS))
+        rows = run_batch(env, made, seeds=SEEDS, env_seeds=[RunSeeds(s).env_int for s in SEEDS], episodes=4)
+        results[threads] = rows, made, env
+    _assert_same(results[1], results[3])
+
+
+def test_in_parallel_steps_every_run_once_in_chunks_and_raises_a_chunks_error(monkeypatch):
+    import numba
+
+    from dpefe._src.kernels.records import Stops
+    from dpefe._src.threads import in_parallel
+
+    monkeypatch.setattr(numba, "get_num_threads", lambda: 3)
+    rows = np.arange(10, 17)
+    out = Stops(*(np.zeros(rows.size, dtype=np.int64) for _ in range(3)))
+    seen = []
+
+    def step(part, stops):
+        seen.append(part.tolist())
+        stops.status[:] = part
+        stops.taken[:] = len(seen)
+
+    in_parallel(step, rows, out)
+    assert sorted(seen) == [[10, 11], [12, 13], [14, 15, 16]]
+    np.testing.assert_array_equal(out.status, rows)
+    assert set(out.taken) == {1, 2, 3}
+
+    def fails(part, stops):
+        if part[0] == 14:
+            raise ValueError("chunk 14")
+
+    with pytest.raises(ValueError, match="chunk 14"):
+        in_parallel(fails, rows, out)
 
 
 def test_only_the_pairs_with_a_compiled_rollout_get_one():

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .kernels.records import TableArrays
+
 __all__ = ["ColumnTable"]
 
 _IDX = np.int32
@@ -117,6 +119,11 @@ class ColumnTable:
         return cls(S, np.zeros((1, S, U)), np.ones((1, S, U)), fill[None].astype(_IDX), idx, val)
 
     # -- shape and views ---------------------------------------------------------------------------------
+
+    @property
+    def arrays(self) -> TableArrays:
+        """The table's arrays as the compiled kernels take them (the same arrays, updated in place)."""
+        return TableArrays(self.base, self.total, self.fill, self.idx, self.val)
 
     @property
     def runs(self) -> int:

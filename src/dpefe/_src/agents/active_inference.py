@@ -41,6 +41,7 @@ import numpy as np
 from .. import checks
 from ..checks import Choice
 from ..errors import ConfigError
+from ..kernels.records import Counters, DriftRule, GoalRule, GoalState
 from ..maths import log_stable, onehot, softmax
 from ..model import Dirichlet, GenerativeModel
 from ..planning.inputs import learns, novelty_scale
@@ -257,13 +258,34 @@ class ActiveInferenceAgent(Agent):
             self.log_C[rows] = log_C
             self.model_version[changed] += 1
 
+    @property
+    def counters(self) -> Counters:
+        """The step counters, drift and model version of every run (the agent's arrays)."""
+        return Counters(self.t, self.total_steps, self._drift, self.model_version)
+
+    @property
+    def goal(self) -> GoalState:
+        """The log-preferences and the goal each run learned (the agent's arrays)."""
+        return GoalState(self.log_C, self._learned_goal, self._doubt)
+
+    @property
+    def goal_rule(self) -> GoalRule:
+        """How the agent learns its goal (:func:`dpefe._src.kernels.rules.learn_goal_one`)."""
+        uniform, floor = -np.log(self.num_obs), log_stable(np.zeros(1))[0]  # C uniform; log C of other outcomes
+        return GoalRule(bool(self.learns_goal), int(self.config.goal_doubt), float(uniform), float(floor))
+
+    @property
+    def drift_rule(self) -> DriftRule:
+        """When the learned model counts as changed (:func:`dpefe._src.kernels.rules.note_drift_one`): its drift is
+        noted after every step when the means follow the counts each step."""
+        return DriftRule(self.engine.refresh_each_step and learns(self.prior), float(self.config.replan_tolerance))
+
     def _note_change(self, rows: np.ndarray, change: np.ndarray) -> None:
         """Add ``change`` (the largest move of a mean this refresh) to each row's drift since its model version
         last changed; a row whose drift passes ``replan_tolerance`` gets a new version (its plans are stale)."""
-        self._drift[rows] += change
-        moved = rows[self._drift[rows] > self.config.replan_tolerance]
-        self.model_version[moved] += 1
-        self._drift[moved] = 0.0
+        from ..kernels.rules import note_drift
+
+        note_drift(rows, np.asarray(change, dtype=float), self.counters, self.drift_rule.tolerance)
 
     # ---------------------------------------------------------------- protocol
 
@@ -333,30 +355,13 @@ class ActiveInferenceAgent(Agent):
     def _learn_preferences(
         self, rows: np.ndarray, obs: np.ndarray, rewards: np.ndarray, terminated: np.ndarray
     ) -> None:
-        """Algorithm 1: on reaching the goal (a terminal step with a positive reward), ``C = onehot(o_goal)``; a
-        learned goal seen ``goal_doubt`` times in an episode without it ending is forgotten (``C`` uniform)."""
-        if not self.learns_goal:
-            return
-        doubt = self.config.goal_doubt
-        if doubt:
-            seen = ~terminated & (obs == self._learned_goal[rows])
-            if np.any(seen):
-                r = rows[seen]
-                self._doubt[r] += 1
-                gone = r[self._doubt[r] >= doubt]
-                if gone.size:
-                    self.log_C[gone] = -np.log(self.num_obs)
-                    self._learned_goal[gone] = -1
-                    self.model_version[gone] += 1
-        reached = terminated & (rewards > 0)
-        if not np.any(reached):
-            return
-        r, o = rows[reached], obs[reached]
-        new = self._learned_goal[r] != o
-        if np.any(new):
-            self.log_C[r[new]] = log_stable(onehot(o[new], self.num_obs))
-            self._learned_goal[r[new]] = o[new]
-            self.model_version[r[new]] += 1
+        """Algorithm 1 (:func:`dpefe._src.kernels.rules.learn_goal_one`): on reaching the goal (a terminal step with
+        a positive reward), ``C = onehot(o_goal)``; a learned goal seen ``goal_doubt`` times in an episode without
+        it ending is forgotten (``C`` uniform)."""
+        from ..kernels.rules import learn_goal
+
+        if self.learns_goal:
+            learn_goal(rows, obs, rewards, terminated, self.goal, self.model_version, self.goal_rule)
 
     def _start_episode(self, rows: np.ndarray, obs: np.ndarray) -> None:
         """Called by :meth:`reset` after the first belief of an episode is set."""

@@ -24,8 +24,7 @@ import numpy as np
 from .. import checks
 from ..checks import Choice
 from ..errors import ConfigError
-from ..kernels.records import AIFRuns
-from ..learning import update_desirability, z_learning_rate
+from ..kernels.records import AIFRule, AIFState, Desirability, EFETerms, Stream, ZRule
 from ..maths import softmax
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import SeedLike
@@ -100,7 +99,7 @@ class AIFT1Agent(ActiveInferenceAgent):
         O = self.num_obs
         self.c = np.full((self.num_runs, O), 1.0 / O if self.config.reference_rule else 1.0)
         self._last_obs = np.zeros(self.num_runs, dtype=np.intp)
-        self._last_reward = np.zeros(self.num_runs)
+        self._last_exp_reward = np.ones(self.num_runs)  # exp of the last step's reward (exp(0) at an episode's start)
 
     @classmethod
     def reference(
@@ -170,13 +169,34 @@ class AIFT1Agent(ActiveInferenceAgent):
         rows = self.rows(rows)
         super().reset(observations, rows)
         self._last_obs[rows] = np.asarray(observations, dtype=np.intp).reshape(-1)
-        self._last_reward[rows] = 0.0
+        self._last_exp_reward[rows] = 1.0
 
-    def compiled_runs(self) -> AIFRuns:
-        """The per-run state the compiled rollout reads and updates in place (:class:`AIFRuns`)."""
-        return AIFRuns(
-            self.t, self.total_steps, self._drift, self.model_version, self.c, self._last_obs, self._last_reward
-        )
+    @property
+    def desirability(self) -> Desirability:
+        """The Z-learning state of every run (the agent's arrays)."""
+        return Desirability(self.c, self._last_obs, self._last_exp_reward)
+
+    @property
+    def z_rule(self) -> ZRule:
+        """The Z-learning rule's settings (:func:`dpefe._src.kernels.rules.learn_desirability_one`)."""
+        cfg = self.config
+        return ZRule(float(cfg.e), bool(cfg.reference_rule), float(np.exp(np.ones(1))[0]))
+
+    def compiled_state(self) -> AIFState:
+        """What the compiled rollout reads and updates in place (:class:`~dpefe._src.kernels.records.AIFState`;
+        the sparse engine's)."""
+        cfg, engine = self.config, self.engine
+        learn = engine.counts is not None
+        rule = AIFRule(
+            learn, float(cfg.alpha), -1.0 if cfg.initial_alpha is None else float(cfg.initial_alpha),
+            int(cfg.initial_alpha_steps),
+            EFETerms(bool(cfg.ambiguity), float(cfg.novelty) if learn else 0.0,
+                     cfg.preference_map is PreferenceMap.NORMALISE),
+            bool(cfg.learn_timeout), self.drift_rule, self.z_rule,
+        )  # fmt: skip
+        log_E = np.ascontiguousarray(self.log_E, dtype=float)
+        stream = Stream(*self.random.arrays)
+        return AIFState(engine.belief, engine.perception, self.counters, self.desirability, log_E, rule, stream)
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
         cfg = self.config
@@ -190,19 +210,8 @@ class AIFT1Agent(ActiveInferenceAgent):
     def _learn_preferences(
         self, rows: np.ndarray, obs: np.ndarray, rewards: np.ndarray, terminated: np.ndarray
     ) -> None:
-        prev, c, e = self._last_obs[rows], self.c, self.config.e
-        eta = z_learning_rate(e, self.total_steps[rows])
-        if self.config.reference_rule:
-            r = (rewards > 0).astype(float)  # the published reward: 1 at the goal, 0 elsewhere
-            update_desirability(c, prev, obs, r, eta, rows)
-            hit = np.flatnonzero(r)
-            exp_r = np.exp(r[hit])  # exp(1), the goal's known desirability
-            c[rows[hit], obs[hit]] = exp_r
-            c[rows[hit], prev[hit]] = eta[hit] * exp_r
-            c[rows] += 1e-16
-        else:
-            ended = np.flatnonzero(terminated)
-            c[rows[ended], obs[ended]] = np.exp(rewards[ended])
-            update_desirability(c, prev, obs, self._last_reward[rows], eta, rows)
-        self._last_obs[rows] = obs
-        self._last_reward[rows] = rewards
+        """Z-learning of ``c`` (eq. 35-37, :func:`dpefe._src.kernels.rules.learn_desirability_one`)."""
+        from ..kernels.rules import learn_desirability
+
+        exp_r = np.exp(rewards)
+        learn_desirability(rows, obs, rewards, terminated, exp_r, self.desirability, self.total_steps, self.z_rule)

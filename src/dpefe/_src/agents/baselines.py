@@ -22,6 +22,7 @@ import numpy as np
 
 from .. import checks
 from ..checks import Choice
+from ..kernels.records import Q_LEARNING, RANDOM, QRule, Stream, TabularState
 from ..seeds import SeedLike
 from .protocol import Agent, AgentConfig
 
@@ -122,9 +123,6 @@ class QLearningAgent(Agent):
     ) -> None:
         self.config = self.Config.build(config, options, owner=type(self).__name__)
         super().__init__(num_obs, num_actions, seeds=seeds)
-        from ..kernels import tabular
-
-        self._kernels = tabular
         self.Q = np.full((self.num_runs, self.num_obs, self.num_actions), self.config.initial_q)
         self.obs = np.zeros(self.num_runs, dtype=np.intp)
         self._no_draws = np.zeros((self.num_runs, 0))
@@ -139,13 +137,25 @@ class QLearningAgent(Agent):
         rows = self.rows(rows)
         self.obs[rows] = self._indices("observations", observations, rows.size, self.num_obs)
 
-    def act(self, rows: np.ndarray | None = None) -> np.ndarray:
-        rows = self.rows(rows)
+    @property
+    def rule(self) -> QRule:
+        """The settings the compiled steps read (:class:`~dpefe._src.kernels.records.QRule`)."""
         cfg = self.config
+        return QRule(
+            float(cfg.epsilon), cfg.tie_break is TieBreak.RANDOM, bool(cfg.terminal_bootstrap), float(cfg.step_size),
+            float(cfg.discount), int(getattr(cfg, "planning_steps", 0)),
+        )  # fmt: skip
+
+    def compiled_state(self) -> TabularState:
+        """What the compiled rollout reads and updates in place (:class:`~dpefe._src.kernels.records.TabularState`)."""
+        return TabularState(Q_LEARNING, self.Q, self.obs, self.rule, self.replay_model(), Stream(*self.random.arrays))
+
+    def act(self, rows: np.ndarray | None = None) -> np.ndarray:
+        from ..kernels.tabular import epsilon_greedy  # numba is imported on first use
+
+        rows = self.rows(rows)
         out = np.empty(rows.size, dtype=np.intp)
-        self._kernels.epsilon_greedy(
-            self.Q, self.obs, rows, self.random.draw(rows, size=2), cfg.epsilon, cfg.tie_break is TieBreak.RANDOM, out
-        )
+        epsilon_greedy(self.Q, self.obs, rows, self.random.draw(rows, size=2), self.rule, out)
         return out
 
     def observe(self, actions, observations, rewards, terminated, truncated, rows=None) -> None:
@@ -155,11 +165,10 @@ class QLearningAgent(Agent):
         next_obs = self._indices("observations", observations, k, self.num_obs)
         rewards = np.asarray(rewards, dtype=float).reshape(-1)
         terminated = np.asarray(terminated, dtype=bool).reshape(-1)
-        cfg = self.config
-        self._kernels.q_learn(
-            self.Q, rows, self.obs[rows], actions, rewards, next_obs, terminated, cfg.terminal_bootstrap,
-            cfg.step_size, cfg.discount, self.replay_model(), self._replay_draws(rows),
-        )  # fmt: skip
+        from ..kernels.tabular import q_learn
+
+        steps = (self.obs[rows], actions, rewards, next_obs, terminated)
+        q_learn(self.Q, rows, steps, self.rule, self.replay_model(), self._replay_draws(rows))
         self.obs[rows] = next_obs
 
     def replay_model(self) -> tuple:
@@ -230,6 +239,13 @@ class RandomAgent(Agent):
     def reset(self, observations: np.ndarray, rows: np.ndarray | None = None) -> None:
         rows = self.rows(rows)
         self._indices("observations", observations, rows.size, self.num_obs)
+
+    def compiled_state(self) -> TabularState:
+        """What the compiled rollout reads and updates in place (:class:`~dpefe._src.kernels.records.TabularState`;
+        no Q table)."""
+        rule = QRule(0.0, False, False, 0.0, 0.0, 0)
+        no_q = np.zeros((0, 1, 1)), np.zeros(0, dtype=np.intp)
+        return TabularState(RANDOM, *no_q, rule, no_model(), Stream(*self.random.arrays))
 
     def act(self, rows: np.ndarray | None = None) -> np.ndarray:
         u = self.random.draw(self.rows(rows))

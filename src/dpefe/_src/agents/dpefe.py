@@ -27,9 +27,19 @@ import numpy as np
 
 from .. import checks
 from ..checks import Choice
-from ..kernels.records import DPEFEPlans, DPEFERuns
+from ..kernels.records import (
+    EPISODE,
+    MODEL_CHANGE,
+    RECEDING,
+    DPEFEPlans,
+    DPEFERule,
+    DPEFEState,
+    ReplanRule,
+    Stream,
+)
 from ..maths import softmax
 from ..model import Dirichlet, FullyObserved, GenerativeModel
+from ..planning.dp import refuse_unaffordable_plans
 from ..seeds import RunSeeds, SeedLike
 from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Refresh
 
@@ -49,6 +59,10 @@ class BeyondHorizon(Choice):
 
     REPLAN = "replan"
     RANDOM = "random"
+
+
+#: The compiled rule's codes of the replan modes.
+_REPLAN_MODES = {Replan.RECEDING: RECEDING, Replan.MODEL_CHANGE: MODEL_CHANGE, Replan.EPISODE: EPISODE}
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -123,14 +137,14 @@ class DPEFEAgent(ActiveInferenceAgent):
         self, model: GenerativeModel, *, seeds: Sequence[SeedLike], config: DPEFEConfig | None = None, **options
     ) -> None:
         super().__init__(model, seeds=seeds, config=config, **options)
-        N, T = self.num_runs, self.config.horizon
+        N = self.num_runs
+        refuse_unaffordable_plans(N, self.horizon, self.num_actions, self.num_states)
         self._G: np.ndarray | None = None  # [N, T, U, S], allocated at the first plan
         self._plan_version = np.full(N, -1, dtype=np.int64)  # model_version the table was computed on
         self._clock = np.zeros(N, dtype=np.int64)  # decisions taken since the followed plan started
         self._episode_start = np.ones(N, dtype=bool)
         #: Number of times each run's table was computed (for tests and benchmarks).
         self.plans_computed = np.zeros(N, dtype=np.int64)
-        self._T = T
 
     @classmethod
     def reference(
@@ -177,33 +191,51 @@ class DPEFEAgent(ActiveInferenceAgent):
 
     # ---------------------------------------------------------------- planning
 
+    @property
+    def horizon(self) -> int:
+        """``T``, the decisions a plan holds (the config's ``horizon``)."""
+        return self.config.horizon
+
     def plan(self, rows: np.ndarray | None = None) -> np.ndarray:
         """The current tables ``G [k, T, U, S]`` of ``rows``, recomputed where the model changed since."""
         rows = self.rows(rows)
         self.refresh_plans(rows)
         return self._G[rows]
 
-    def compiled_runs(self) -> DPEFERuns:
-        """The per-run state the compiled rollout reads and updates in place (:class:`DPEFERuns`)."""
-        return DPEFERuns(
-            self.t, self.total_steps, self._drift, self.model_version, self.log_C, self._learned_goal, self._doubt
-        )
-
-    def compiled_plans(self, deciding: np.ndarray) -> DPEFEPlans:
-        """The plans and their clocks, allocated if need be, with ``deciding [N]`` (:class:`DPEFEPlans`)."""
+    @property
+    def plans(self) -> DPEFEPlans:
+        """The plans (allocated on first use) and where each run is in the plan it follows (the agent's arrays)."""
         if self._G is None:
-            self.refresh_plans(np.zeros(0, dtype=np.intp))
-        return DPEFEPlans(self._G, self._plan_version, self._clock, self._episode_start, deciding)
+            self._G = np.zeros((self.num_runs, self.horizon, self.num_actions, self.num_states))
+        return DPEFEPlans(self._G, self._plan_version, self._clock, self._episode_start)
+
+    @property
+    def replan_rule(self) -> ReplanRule:
+        """When a followed plan restarts and is recomputed (:func:`dpefe._src.kernels.rules.restart_plan_one`)."""
+        cfg = self.config
+        return ReplanRule(self.horizon, _REPLAN_MODES[cfg.replan], cfg.beyond_horizon is BeyondHorizon.RANDOM)
+
+    def compiled_state(self) -> DPEFEState:
+        """What the compiled rollout reads and updates in place between plans
+        (:class:`~dpefe._src.kernels.records.DPEFEState`; the sparse engine's)."""
+        cfg, engine = self.config, self.engine
+        learn = engine.counts is not None
+        rule = DPEFERule(learn, float(cfg.alpha), bool(cfg.learn_timeout), self.drift_rule, self.goal_rule,
+                         self.replan_rule)  # fmt: skip
+        log_E = np.ascontiguousarray(self.log_E, dtype=float)
+        return DPEFEState(
+            engine.belief, engine.perception, self.counters, self.goal, self.plans, log_E, rule,
+            Stream(*self.random.arrays),
+        )  # fmt: skip
 
     def refresh_plans(self, rows: np.ndarray) -> None:
         """Plan again the runs ``rows`` whose plan was made on an older model (allocating the plans first)."""
-        if self._G is None:
-            self._G = np.zeros((self.num_runs, self._T, self.num_actions, self.num_states))
+        G = self.plans.G
         stale = rows[self._plan_version[rows] != self.model_version[rows]]
         if stale.size:
             cfg = self.config
             planner = self.engine.planner
-            planner.plan(stale, self.log_C[stale], self._T, cfg.gamma, cfg.ambiguity, self._G, novelty=cfg.novelty)
+            planner.plan(stale, self.log_C[stale], self.horizon, cfg.gamma, cfg.ambiguity, G, novelty=cfg.novelty)
             self._plan_version[stale] = self.model_version[stale]
             self.plans_computed[stale] += 1
 
@@ -211,23 +243,13 @@ class DPEFEAgent(ActiveInferenceAgent):
         self._episode_start[rows] = True
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
-        T, cfg = self._T, self.config
-        clock = self._clock[rows]
-        exhausted = clock >= T
-        follow_on = exhausted & (cfg.beyond_horizon is BeyondHorizon.REPLAN)
-        if cfg.replan is Replan.RECEDING:
-            restart = np.ones(rows.size, dtype=bool)
-        elif cfg.replan is Replan.MODEL_CHANGE:
-            changed = self._plan_version[rows] != self.model_version[rows]
-            restart = self._episode_start[rows] | changed | follow_on
-        else:
-            restart = self._episode_start[rows] | follow_on
-        clock[restart] = 0
-        self._clock[rows] = clock
-        self._episode_start[rows] = False
+        from ..kernels.rules import restart_plans
 
-        # Under "episode", a table is only recomputed when a plan starts, never within it.
-        self.refresh_plans(rows if cfg.replan is not Replan.EPISODE else rows[restart])
+        T = self.horizon
+        replan = np.empty(rows.size, dtype=bool)
+        restart_plans(rows, self.plans, self.model_version, self.replan_rule, replan)
+        self.refresh_plans(rows[replan])
+        clock = self._clock[rows]
         p = self._softmax_actions(self._plan_values(rows, np.minimum(clock, T - 1)))
         p[clock >= T] = 1.0 / self.num_actions
         return p

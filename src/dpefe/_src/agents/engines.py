@@ -21,6 +21,7 @@ from ..checks import Choice
 from ..efe import novelty_weights, state_efe
 from ..errors import ConfigError
 from ..inference import infer_states, predict_all_actions, predict_states, support_groups, truncate
+from ..kernels.records import EFETerms, Perception, SharedLikelihood, SparseBelief
 from ..learning import add_likelihood_counts, add_transition_counts
 from ..maths import dirichlet_mean, entropy
 from ..model import Dirichlet, FullyObserved, GenerativeModel
@@ -75,29 +76,13 @@ def _per_run_table(table: ColumnTable, runs: int) -> ColumnTable:
     return table.select(np.zeros(runs, dtype=np.intp))
 
 
-def _csr_rows(A: object, num_states: int) -> tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    if isinstance(A, FullyObserved):
-        empty = np.zeros(1, dtype=np.int64)
-        return 0, (empty, empty, np.zeros(1))
-    csr = sp.csr_array(A)
-    csr.sum_duplicates()
-    return 1, (csr.indptr.astype(np.int64), csr.indices.astype(np.int64), csr.data.astype(float))
-
-
 class SparseEngine:
     """Beliefs as supports and transitions as column tables, stepped by compiled kernels (module docstring)."""
 
     def __init__(self, model: GenerativeModel, runs: int, *, refresh_each_step: bool, lr: float, tol: float):
-        from numba import get_num_threads
-
-        from ..kernels import streams
-
-        self._threads = get_num_threads
-        self.sample = streams.sample_rows
         S = model.num_states
         self.lr, self.tol = float(lr), float(tol)
         self.likelihood = shared_likelihood(model.A, S)
-        self.a_kind, self.a_rows = _csr_rows(model.A, S)
         self.counts = self._counts(model.B, runs)
         if self.counts is None:
             B = model.B
@@ -119,17 +104,27 @@ class SparseEngine:
         return _per_run_table(prior.table, runs)
 
     @property
-    def belief(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return (self.qs, self.supp, self.nsupp, self.bg)
+    def belief(self) -> SparseBelief:
+        """The runs' beliefs as the kernels take them (the engine's arrays, updated in place)."""
+        return SparseBelief(self.qs, self.supp, self.nsupp, self.bg)
 
-    @staticmethod
-    def arrays(t: ColumnTable) -> tuple[np.ndarray, ...]:
-        return (t.base, t.total, t.fill, t.idx, t.val)
+    @property
+    def perception(self) -> Perception:
+        """What perception reads: the model, and the counts it learns into (the model's arrays when ``B`` is
+        known)."""
+        counts = self.counts if self.counts is not None else self.model
+        return Perception(self.model.arrays, counts.arrays, self.lr, self.tol, self.likelihood)
+
+    def sample(self, p: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+        """``out[i]``: the action of ``p [k, U]`` that the uniform ``u[i]`` picks."""
+        from ..kernels.streams import sample_rows
+
+        sample_rows(p, u, out)
 
     def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
         from ..kernels import beliefs
 
-        beliefs.reset(rows, obs, np.ascontiguousarray(prior), self.a_kind, self.a_rows, self.tol, self.belief)
+        beliefs.reset(rows, obs, np.ascontiguousarray(prior), self.likelihood, self.tol, self.belief)
 
     def observe(
         self, rows: np.ndarray, actions: np.ndarray, obs: np.ndarray, *, learn: bool = True
@@ -139,6 +134,8 @@ class SparseEngine:
         The rows are stepped in parallel chunks; a chunk stops at a run whose count update needs more slots per
         column than the table has, and those runs are stepped again once the table has grown.
         """
+        from numba import get_num_threads
+
         from ..kernels import beliefs
 
         learn = learn and self.counts is not None
@@ -146,12 +143,12 @@ class SparseEngine:
         change = np.zeros(rows.size)
         todo = np.arange(rows.size)
         while todo.size:
-            chunks = max(1, min(todo.size, self._threads()))
+            chunks = max(1, min(todo.size, get_num_threads()))
             stop = np.full(chunks, -1, dtype=np.int64)
             need = np.zeros(chunks, dtype=np.int64)
             beliefs.observe(
-                rows, actions, obs, todo, self.belief, self.arrays(self.model), learn, self.arrays(counts),
-                self.lr, self.a_kind, self.a_rows, self.tol, change, stop, need,
+                (rows, actions, obs), todo, self.belief, self.model.arrays, counts.arrays, self.likelihood,
+                (learn, self.lr, self.tol), (change, stop, need),
             )  # fmt: skip
             stopped = stop >= 0
             if not stopped.any():
@@ -166,7 +163,7 @@ class SparseEngine:
 
         if self.counts is None or self.refresh_each_step:
             return None
-        change = beliefs.table_change(self.arrays(self.counts), self.arrays(self.model), rows, self.model.num_rows)
+        change = beliefs.table_change(self.counts.arrays, self.model.arrays, rows, self.model.num_rows)
         self.model.assign(rows, self.counts.select(rows))
         return change
 
@@ -176,16 +173,14 @@ class SparseEngine:
         """``G [k, U]``: risk plus ambiguity of each action's predicted belief, minus ``novelty`` times the novelty
         of a learned ``B``; ``log_c [N, O]`` (every run), or with ``log_of_c`` the positive values whose logarithms
         are the log-preferences."""
+        from numba import get_num_threads
+
         from ..kernels import beliefs
 
         out = np.empty((rows.size, self.model.cols[1]))
-        lik = self.likelihood
         lc = np.ascontiguousarray(log_c, dtype=float)
-        eta = float(novelty) if self.counts is not None else 0.0
-        table, threads = self.arrays(self.model), self._threads()
-        beliefs.one_step_efe(
-            rows, self.belief, table, lc, log_of_c, lik.kind, lik.csc, lik.h, ambiguity, eta, threads, out
-        )
+        terms = EFETerms(bool(ambiguity), float(novelty) if self.counts is not None else 0.0, bool(log_of_c))
+        beliefs.one_step_efe(rows, self.belief, self.model.arrays, self.likelihood, lc, terms, get_num_threads(), out)
         return out
 
     def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:
@@ -208,7 +203,7 @@ class SparseEngine:
     @property
     def A(self) -> np.ndarray:
         """The likelihood ``[O, S]`` as a dense array."""
-        return _dense_likelihood(self.a_kind, self.a_rows, self.model.num_rows)
+        return _dense_likelihood(self.likelihood, self.model.num_rows)
 
     @property
     def B(self) -> np.ndarray:
@@ -235,10 +230,10 @@ def _runs_first(B: np.ndarray) -> np.ndarray:
     return B[None] if B.ndim == 3 else B
 
 
-def _dense_likelihood(a_kind, a_rows, S) -> np.ndarray:
-    if a_kind == 0:
+def _dense_likelihood(likelihood: SharedLikelihood, S: int) -> np.ndarray:
+    if likelihood.kind == 0:
         return np.eye(S)
-    indptr, indices, data = a_rows
+    indptr, indices, data = likelihood.row_indptr, likelihood.row_indices, likelihood.row_data
     return sp.csr_array((data, indices, indptr), shape=(indptr.size - 1, S)).toarray()
 
 
@@ -252,9 +247,6 @@ class DenseEngine:
     """Beliefs and means as dense arrays, stepped with numpy (module docstring)."""
 
     def __init__(self, model: GenerativeModel, runs: int, *, refresh_each_step: bool, lr: float, tol: float):
-        from ..kernels import streams
-
-        self.sample = streams.sample_rows
         self.lr, self.tol = float(lr), float(tol)
         self.refresh_each_step = refresh_each_step
         O, S, U = model.num_obs, model.num_states, model.num_actions
@@ -275,6 +267,12 @@ class DenseEngine:
         if not isinstance(part, Dirichlet):
             return None
         return np.array(np.broadcast_to(part.dense_counts(), (runs, *shape)), dtype=float)
+
+    def sample(self, p: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
+        """``out[i]``: the action of ``p [k, U]`` that the uniform ``u[i]`` picks."""
+        from ..kernels.streams import sample_rows
+
+        sample_rows(p, u, out)
 
     def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> np.ndarray | None:
         """The first belief of an episode; a learned ``A`` counts its observation (and, refreshed each step,

@@ -76,7 +76,7 @@ class SIDPEFEAgent(DPEFEAgent):
     def _plan_values(self, rows: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """``[k, U]``: at decision ``steps[i]`` of its plan, the tree search of depth ``K`` from each row's belief
         with the plan's decision ``steps[i] + K`` at the leaves (none when the search reaches the plan's end)."""
-        T, depth = self._T, self.config.depth
+        T, depth = self.horizon, self.config.depth
         out = np.empty((rows.size, self.num_actions))
         for i, n, A, B, novelty in run_models(self, rows):
             k = int(steps[i])

@@ -16,6 +16,7 @@ import numpy as np
 
 from .. import checks
 from ..errors import InputError
+from ..kernels.records import CopyState
 from ..seeds import UniformStreams
 from .rules import outcome_tables, sample_new_goals, sample_start_cells, start_observations
 
@@ -99,9 +100,6 @@ class GridCopies:
     """
 
     def __init__(self, task: GridTask, n: int) -> None:
-        from ..kernels.grid import step_copies
-
-        self._step = step_copies
         t = outcome_tables(task)
         self.tables = tuple(np.ascontiguousarray(x) for x in (t.move_p, t.move_s, t.obs_p, t.obs_s))
         self.on_observation = bool(t.terminate_on_observation)
@@ -120,6 +118,11 @@ class GridCopies:
     @property
     def started(self) -> bool:
         return self.streams is not None
+
+    @property
+    def state(self) -> CopyState:
+        """The copies' arrays, which the compiled steps update in place."""
+        return CopyState(self.position, self.observation, self.goal, self.terminated, self.truncated, self.elapsed)
 
     def reset(self, rows: np.ndarray, seeds: Sequence[int | None]) -> None:
         """Start a new episode in copies ``rows [k]`` (sorted, distinct); ``seeds [k]`` (``None``: continue).
@@ -156,11 +159,10 @@ class GridCopies:
         active = np.flatnonzero(stepped)
         rewards = np.zeros(self.n)
         if active.size:
+            from ..kernels.grid import step_copies  # numba is imported on first use
+
             u = self.streams.draw(active, size=STEP_DRAWS)
-            self._step(
-                self.tables, self.on_observation, active, actions, u, self.position, self.observation, self.goal,
-                self.terminated,
-            )  # fmt: skip
+            step_copies(self.tables, self.on_observation, active, actions, u, self.state)
             self.elapsed[active] += 1
             task = self.task
             rewards[active] = np.where(self.terminated[active], task.goal_reward, task.step_penalty)

@@ -15,10 +15,10 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from ..agents.protocol import Agent
+from ..agents.rollouts import compiled_rollout
 from ..errors import ConfigError
 from ..seeds import RunSeeds
 from .results import EpisodeRow, RunResult
-from .rollouts import compiled_rollout
 
 __all__ = ["run_batch", "run_seeds", "RunResult"]
 
@@ -56,7 +56,7 @@ def run_batch(
         on_run, on_episodes, on_steps: called with each run's result as soon as it is finished, with the number
             of episodes just finished, and about every :data:`HEARTBEAT` s with the agent-steps taken since.
         compiled: advance the runs in a compiled rollout where the agent and the environment have one
-            (:mod:`dpefe._src.experiments.rollouts`; the same rows, faster); False: always batch steps.
+            (:mod:`dpefe._src.agents.rollouts`; the same rows, faster); False: always batch steps.
     Returns the results in the order of ``seeds``.
     """
     from .. import checks

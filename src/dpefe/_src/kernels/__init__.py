@@ -1,6 +1,10 @@
 """Compiled kernels (numba) of the hot loops: agent steps on sparse models, DPEFE's backward recursion on column
-tables, the grid world's step, the random streams and the tabular baselines.
+tables, the grid world's step, the random streams, the tabular baselines, the agents' bookkeeping rules and the
+rollouts that chain them.
 
-Each kernel is a transcription of an equation implemented in numpy elsewhere in the package (the dense path); the
-tests check that both give the same numbers. Kernels are compiled on first use and cached on disk.
+The maths kernels (``beliefs``, ``efe``, ``plan``, ``novelty``) transcribe equations that the dense path implements
+in numpy; the tests check that both give the same numbers. The agents' rules (``rules``: drift, goal learning,
+Z-learning, plan restarts) have no second version: the agents' batch methods and the compiled rollouts
+(``rollout``) both call them. Arrays cross into the kernels as the named records of ``records``. Kernels are
+compiled on first use and cached on disk.
 """

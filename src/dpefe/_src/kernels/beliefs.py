@@ -4,15 +4,18 @@ expected free energy (with the novelty of a learned ``B``) and the expected free
 The dense versions are :mod:`dpefe._src.inference`, :mod:`dpefe._src.learning` and :mod:`dpefe._src.efe`; the
 tests check that both give the same numbers.
 
-**Beliefs** of N runs: ``qs [N, S]`` (every entry's value), and for each run the states listed in
-``supp[n, :nsupp[n]]`` and a background ``bg[n]``: every state not listed has ``qs[n, s] == bg[n]``. The
+**Beliefs** of N runs (:class:`~dpefe._src.kernels.records.SparseBelief`): ``qs [N, S]`` (every entry's value),
+and for each run the states listed in ``supp[n, :nsupp[n]]`` and a background ``bg[n]``: every state not listed
+has ``qs[n, s] == bg[n]``. The
 background is 0 unless the last observation update left a significant mass on every state (then it is the
 common value of the unlisted states). Entries at or below the belief tolerance are set to 0 and the others
 renormalised, so a step costs ``O(support * slots)``, not ``O(S)``.
 
-**Transitions** are column tables (:mod:`dpefe._src.tables`) ``(base, total, fill, idx, val)``; a table with one
-matrix is shared by every run. **Likelihoods** are ``A = I`` (kind 0) or a known ``A`` given by its rows (CSR:
-``indptr, indices, data``) for the observation update and its columns (CSC plus row sums) for the risk.
+**Transitions** are column tables (:mod:`dpefe._src.tables`, as
+:class:`~dpefe._src.kernels.records.TableArrays` ``(base, total, fill, idx, val)``); a table with one matrix is
+shared by every run. **Likelihoods** (:class:`~dpefe._src.kernels.records.SharedLikelihood`) are ``A = I``
+(kind 0) or a known ``A`` given by its rows (CSR: ``indptr, indices, data``) for the observation update and its
+columns (CSC plus row sums) for the risk. Perception reads a :class:`~dpefe._src.kernels.records.Perception`.
 
 Perception (eq. 10, eq. 8), with the floored logarithms of the dense path, ``f = LOG_FLOOR``::
 
@@ -36,6 +39,7 @@ from numba import njit, prange
 from ..maths import LOG_FLOOR
 from .efe import preference_sums, state_efe
 from .novelty import digamma, entry_weight
+from .records import Perception
 
 __all__ = [
     "observe",
@@ -52,8 +56,10 @@ __all__ = [
 
 
 @njit(cache=True, inline="always")
-def _predict(n, u, qs, supp, nsupp, bg, table, r, acc, mark, touched):  # pragma: no cover - compiled
-    """``prior = B[:, :, u] @ qs[n]`` as ``bgP + acc`` at ``touched[:nt]``: returns ``(bgP, nt)``."""
+def _predict(n, u, belief, table, r, acc, mark, touched):  # pragma: no cover - compiled
+    """``prior = B[:, :, u] @ qs[n]`` as ``bgP + acc`` at ``touched[:nt]`` (``table`` a :class:`TableArrays`, ``r``
+    its matrix): returns ``(bgP, nt)``."""
+    qs, supp, nsupp, bg = belief
     base, total, fill, idx, val = table
     S = qs.shape[1]
     dense = bg[n] > 0.0
@@ -77,13 +83,17 @@ def _predict(n, u, qs, supp, nsupp, bg, table, r, acc, mark, touched):  # pragma
 
 
 @njit(cache=True, inline="always")
-def _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol):  # pragma: no cover
+def _posterior(o, bgp, nt, likelihood, tol, scratch):  # pragma: no cover - compiled
     """The observation update of a prediction ``(bgp, acc at touched[:nt])`` with observation ``o``.
 
     Appends the states of the row ``A[o, :]`` to ``touched``; writes each candidate's posterior to ``post[t]``.
-    Returns ``(number of candidates, background of the posterior)`` (0 when it is at most ``tol``).
+    Returns ``(number of candidates, background of the posterior)`` (0 when it is at most ``tol``). ``scratch``
+    from :func:`observe_scratch`.
     """
-    indptr, indices, data = a_rows
+    acc, post, aval, mark, touched = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
+    S = acc.shape[0]
+    a_kind = likelihood.kind
+    indptr, indices, data = likelihood.row_indptr, likelihood.row_indices, likelihood.row_data
     if a_kind == 0:
         first, last = 0, 1
     else:
@@ -125,9 +135,12 @@ def _missing_slots(c_fill, c_idx, keep, post_states):  # pragma: no cover - comp
 
 
 @njit(cache=True, inline="always")
-def _learn_column(counts, n, s, u, weight, post_bg, keep, post_states, post_vals, S, inc):  # pragma: no cover
-    """``b[:, s, u] += weight * post`` in place; returns the largest change of the column's mean."""
+def _learn_column(counts, n, s, u, weight, posterior, inc):  # pragma: no cover - compiled
+    """``b[:, s, u] += weight * post`` in place, ``posterior = (background, keep, states, values)`` (the listed
+    states ``states[:keep]``); returns the largest change of the column's mean."""
     base, total, fill, idx, val = counts
+    post_bg, keep, post_states, post_vals = posterior
+    S = post_states.shape[0]
     t0, b0 = total[n, s, u], base[n, s, u]
     f1 = fill[n, s, u]
     mass = S * post_bg
@@ -162,40 +175,45 @@ def _learn_column(counts, n, s, u, weight, post_bg, keep, post_states, post_vals
 
 
 @njit(cache=True, parallel=True)
-def observe(rows, actions, obs, todo, belief, model, learn, counts, lr, a_kind, a_rows, tol, change, stop, need):  # noqa: E501  # pragma: no cover
+def observe(batch, todo, belief, model, counts, likelihood, step, out):  # pragma: no cover - compiled
     """One step of perception and learning for the runs ``rows[todo]`` (module docstring), in place.
 
-    ``todo`` (positions into ``rows``, ``actions``, ``obs`` and ``change``) is split into ``stop.size`` chunks,
-    stepped in parallel.
+    ``todo`` (positions into the step's arrays and ``change``) is split into ``stop.size`` chunks, stepped in
+    parallel.
 
     Args:
-        belief: ``(qs, supp, nsupp, bg)``.
-        model: the transition table the runs perceive with (``R = 1``: shared); counts: the table they learn into
-            (``learn``), possibly the same arrays.
-        a_kind, a_rows: the likelihood (0: ``A = I``; 1: CSR rows ``(indptr, indices, data)``).
-        change: ``[k]``, set to each run's largest change of a mean.
-        stop, need: ``[chunks]``; a chunk that meets a run whose count update needs more slots per column than
-            ``counts`` has stops there, before changing it: ``stop`` is that run's index in ``todo`` (else -1) and
-            ``need`` the slots it needs.
+        batch: ``(rows, actions, obs)`` ``[k]``, the step of each run.
+        belief: a :class:`SparseBelief`.
+        model, counts: the transitions the runs perceive with (:class:`TableArrays`, ``R = 1``: shared) and the
+            counts they learn into (the same arrays when ``B`` is known); likelihood: a :class:`SharedLikelihood`.
+        step: ``(learn, rate, tol)``: whether the step adds to the counts, the learning rate, the belief tolerance.
+        out: ``(change, stop, need)``: ``change [k]`` is set to each run's largest change of a mean; ``stop``,
+            ``need`` ``[chunks]``: a chunk that meets a run whose count update needs more slots per column than
+            the counts have stops there, before changing it: ``stop`` is that run's index in ``todo`` (else -1)
+            and ``need`` the slots it needs.
     """
-    chunks = stop.size
+    chunks = out[1].size
     for c in prange(chunks):
         lo, hi = c * todo.size // chunks, (c + 1) * todo.size // chunks
-        scratch = observe_scratch(belief[0].shape[1], counts[3].shape[-1])
-        stop[c], need[c] = _observe_rows(
-            rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change, scratch
-        )
+        scratch = observe_scratch(belief.values.shape[1], counts.indices.shape[-1])
+        # Unpacked here and stored one array at a time: a parallel loop of numba 0.68 loses the stores of a tuple
+        # assignment to arrays unpacked from a tuple.
+        learn, rate, tol = step
+        perception = Perception(model, counts, rate, tol, likelihood)
+        at, width = _observe_rows(batch, todo, (lo, hi), learn, belief, perception, out[0], scratch)
+        out[1][c] = at
+        out[2][c] = width
 
 
 @njit(cache=True, _nrt=False)  # without reference counts, as the rollouts (kernels.rollout)
-def _observe_rows(rows, actions, obs, todo, lo, hi, belief, model, learn, counts, lr, a_kind, a_rows, tol, change,
-                  scratch):  # fmt: skip  # pragma: no cover
-    """:func:`observe` for ``todo[lo:hi]``; ``(-1, 0)`` when done, else ``(position in todo, slots needed)``."""
+def _observe_rows(batch, todo, span, learn, belief, perception, change, scratch):  # pragma: no cover - compiled
+    """:func:`observe` for the positions ``todo[lo:hi]``, ``span = (lo, hi)``; ``(-1, 0)`` when done, else
+    ``(position in todo, slots needed)``."""
+    rows, actions, obs = batch
+    lo, hi = span
     for p in range(lo, hi):
         i = todo[p]
-        width, change[i] = observe_one(
-            rows[i], actions[i], obs[i], belief, model, learn, counts, lr, a_kind, a_rows, tol, scratch
-        )
+        width, change[i] = observe_one(rows[i], actions[i], obs[i], learn, belief, perception, scratch)
         if width > 0:
             return p, width
     return -1, 0
@@ -211,19 +229,21 @@ def observe_scratch(S, width):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def observe_one(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, scratch):  # noqa: E501  # pragma: no cover
-    """Perception and learning of run ``n`` after action ``u`` and observation ``o`` (:func:`observe`).
+def observe_one(n, u, o, learn, belief, perception, scratch):  # pragma: no cover - compiled
+    """Perception and, ``learn``, learning of run ``n`` after action ``u`` and observation ``o`` (:func:`observe`).
 
     Returns ``(0, change)`` with the largest change of a mean, or ``(slots needed, 0)`` when the count update
-    needs more slots per column than ``counts`` has (nothing is changed then). ``scratch`` from
+    needs more slots per column than the counts have (nothing is changed then). ``scratch`` from
     :func:`observe_scratch` (for at least the table's width).
     """
-    qs, supp, nsupp, bg = belief
+    qs = belief.values
     S = qs.shape[1]
+    model, counts = perception.model, perception.counts
     acc, post, aval, mark, touched, post_states, post_vals, inc = scratch
-    r = 0 if model[0].shape[0] == 1 else n
-    bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, r, acc, mark, touched)
-    nt, post_bg = _posterior(o, bgp, nt, S, a_kind, a_rows, acc, mark, touched, aval, post, tol)
+    r = 0 if model.base.shape[0] == 1 else n
+    bgp, nt = _predict(n, u, belief, model, r, acc, mark, touched)
+    nt, post_bg = _posterior(o, bgp, nt, perception.likelihood, perception.tol, scratch)
+    tol = perception.tol
     keep = 0
     mass = (S - nt) * post_bg
     for j in range(nt):
@@ -240,28 +260,31 @@ def observe_one(n, u, o, belief, model, learn, counts, lr, a_kind, a_rows, tol, 
     for j in range(keep):  # the entries set to 0 leave their mass to the others
         post_vals[j] /= mass
     post_bg /= mass
+    posterior = (post_bg, keep, post_states, post_vals)
     change = 0.0
     if learn:
-        width = _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states)
-        if width > counts[3].shape[-1]:
+        width = _width_needed(counts, n, u, belief, keep, post_states)
+        if width > counts.indices.shape[-1]:
             return width, 0.0
+        supp, nsupp, bg = belief.support, belief.count, belief.background
         dense = bg[n] > 0.0
         for m in range(S if dense else nsupp[n]):
             s = m if dense else supp[n, m]
-            c = _learn_column(counts, n, s, u, lr * qs[n, s], post_bg, keep, post_states, post_vals, S, inc)
+            c = _learn_column(counts, n, s, u, perception.rate * qs[n, s], posterior, inc)
             change = max(change, c)
-    _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
+    _write_belief(n, belief, posterior)
     return 0, change
 
 
 @njit(cache=True, inline="always")
-def _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states):  # pragma: no cover - compiled
+def _width_needed(counts, n, u, belief, keep, post_states):  # pragma: no cover - compiled
     """The slots per column the count update of run ``n`` needs (at least the table's width)."""
-    fill, idx = counts[2], counts[3]
+    fill, idx = counts.fill, counts.indices
+    supp, nsupp, bg = belief.support, belief.count, belief.background
     width = idx.shape[-1]
     need = width
     dense = bg[n] > 0.0
-    for m in range(qs.shape[1] if dense else nsupp[n]):
+    for m in range(belief.values.shape[1] if dense else nsupp[n]):
         s = m if dense else supp[n, m]
         f = fill[n, s, u]
         if f + keep > width:
@@ -270,7 +293,10 @@ def _width_needed(counts, n, u, qs, supp, nsupp, bg, keep, post_states):  # prag
 
 
 @njit(cache=True, inline="always")
-def _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals):  # pragma: no cover - compiled
+def _write_belief(n, belief, posterior):  # pragma: no cover - compiled
+    """Run ``n``'s belief becomes ``posterior = (background, keep, states, values)``."""
+    qs, supp, nsupp, bg = belief
+    post_bg, keep, post_states, post_vals = posterior
     S = qs.shape[1]
     if bg[n] > 0.0 or post_bg > 0.0:
         for s in range(S):
@@ -286,31 +312,28 @@ def _write_belief(n, qs, supp, nsupp, bg, post_bg, keep, post_states, post_vals)
 
 
 @njit(cache=True, parallel=True)
-def one_step_efe(rows, belief, model, lc, log_of_c, a_kind, a_csc, h, with_ambiguity, novelty, threads, out):  # noqa: E501  # pragma: no cover
+def one_step_efe(rows, belief, model, likelihood, lc, terms, threads, out):  # pragma: no cover - compiled
     """``out[i, u] = risk + ambiguity - novelty * novelty_B`` of ``B[:, :, u] @ qs[rows[i]]`` (AIF, T = 1; eq. 16
     at T = 1).
 
-    ``lc [N, O]`` log-preferences of every run (constants per run shift every action alike), or with
-    ``log_of_c`` positive values whose logarithms they are; ``a_csc`` as in
-    :func:`dpefe._src.kernels.plan.immediate_efe`; ``h = H(A)`` ``[S]``; ``novelty`` the weight of the novelty
-    of ``B`` (:func:`_transition_novelty`; ``model`` then holds Dirichlet counts), 0 for none. The rows are
-    split into ``threads`` chunks, computed in parallel.
+    ``model`` the transitions (:class:`TableArrays`; Dirichlet counts when ``terms.novelty`` is positive);
+    ``likelihood`` a :class:`SharedLikelihood`; ``lc [N, O]`` log-preferences of every run (constants per run
+    shift every action alike), or with ``terms.log_of_c`` positive values whose logarithms they are; ``terms``
+    an :class:`EFETerms` (the novelty of ``B``: :func:`_transition_novelty`). The rows are split into ``threads``
+    chunks, computed in parallel.
     """
     chunks = max(1, min(rows.size, threads))
-    sum_h = h.sum()
     for c in prange(chunks):
-        scratch = one_step_scratch(belief[0].shape[1], lc.shape[1])
-        _one_step_rows(rows, c * rows.size // chunks, (c + 1) * rows.size // chunks, belief, model, lc, log_of_c,
-                       a_kind, a_csc, h, sum_h, with_ambiguity, novelty, scratch, out)  # fmt: skip
+        lo, hi = c * rows.size // chunks, (c + 1) * rows.size // chunks
+        scratch = one_step_scratch(belief.values.shape[1], lc.shape[1])
+        _one_step_rows(rows[lo:hi], belief, model, likelihood, lc, terms, scratch, out[lo:hi])
 
 
 @njit(cache=True, _nrt=False)  # as _observe_rows
-def _one_step_rows(rows, lo, hi, belief, model, lc, log_of_c, a_kind, a_csc, h, sum_h, with_ambiguity, novelty,
-                   scratch, out):  # fmt: skip  # pragma: no cover
-    """:func:`one_step_efe` for ``rows[lo:hi]``."""
-    for i in range(lo, hi):
-        one_step_one(rows[i], belief, model, lc, log_of_c, a_kind, a_csc, h, sum_h, with_ambiguity, novelty, scratch,
-                     out[i])  # fmt: skip
+def _one_step_rows(rows, belief, model, likelihood, lc, terms, scratch, out):  # pragma: no cover - compiled
+    """:func:`one_step_efe` for ``rows``."""
+    for i in range(rows.size):
+        one_step_one(rows[i], belief, model, likelihood, lc, terms, scratch, out[i])
 
 
 @njit(cache=True)
@@ -323,47 +346,47 @@ def one_step_scratch(S, O):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def one_step_one(n, belief, model, lc, log_of_c, a_kind, a_csc, h, sum_h, with_ambiguity, novelty, scratch, out):  # noqa: E501  # pragma: no cover
-    """:func:`one_step_efe` of run ``n`` into ``out [U]``; ``sum_h = sum(h)``; ``scratch`` from
-    :func:`one_step_scratch`."""
-    qs, supp, nsupp, bg = belief
-    S = qs.shape[1]
-    U = model[0].shape[2]
-    r = 0 if model[0].shape[0] == 1 else n
+def one_step_one(n, belief, model, likelihood, lc, terms, scratch, out):  # pragma: no cover - compiled
+    """:func:`one_step_efe` of run ``n`` into ``out [U]``; ``scratch`` from :func:`one_step_scratch`."""
+    S = belief.values.shape[1]
+    U = model.base.shape[2]
+    r = 0 if model.base.shape[0] == 1 else n
+    novelty = terms.novelty
     acc, mark, touched, vals, acc_w, q, omark, otouched, logs = scratch
-    if log_of_c:
+    if terms.log_of_c:
         for o in range(lc.shape[1]):
             logs[o] = math.log(lc[n, o])
         lci = logs
     else:
         lci = lc[n]
-    sums = preference_sums(lci, a_csc[3], a_kind)
+    sums = preference_sums(lci, likelihood)
     for u in range(U):
-        bgp, nt = _predict(n, u, qs, supp, nsupp, bg, model, r, acc, mark, touched)
+        bgp, nt = _predict(n, u, belief, model, r, acc, mark, touched)
         gain = 0.0
         if novelty > 0.0:
-            gain = _transition_novelty(n, u, qs, supp, nsupp, bg, model, r, bgp, nt, acc, touched, acc_w)
+            gain = _transition_novelty(n, u, belief, model, r, (bgp, nt, acc, touched), acc_w)
         for j in range(nt):
             t = touched[j]
             vals[j] = acc[t]
             acc[t] = 0.0
             mark[t] = 0
-        g = state_efe(
-            bgp, touched, vals, nt, 1.0, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, omark, otouched
-        )
+        g = state_efe((bgp, touched, vals, nt, 1.0), S, likelihood, lci, sums, terms.ambiguity, (q, omark, otouched))
         out[u] = g - novelty * gain
 
 
 @njit(cache=True, inline="always")
-def _transition_novelty(n, u, qs, supp, nsupp, bg, counts, r, bgp, nt, acc, touched, acc_w):  # pragma: no cover
+def _transition_novelty(n, u, belief, counts, r, prediction, acc_w):  # pragma: no cover - compiled
     """``novelty_B = p . (W(b)[:, :, u] @ q)`` of run ``n``'s belief ``q`` under action ``u``, with its prediction
-    ``p = B[:, :, u] @ q = bgp + acc`` at ``touched[:nt]`` (from :func:`_predict` on the table of ``counts``).
+    ``p = B[:, :, u] @ q = bgp + acc`` at ``touched[:nt]`` (``prediction = (bgp, nt, acc, touched)``, from
+    :func:`_predict` on the table of ``counts``).
 
     ``W(b)[:, :, u] @ q`` is, like ``p``, a background ``bgw`` plus entries ``acc_w`` at the same states (the
     slots of the belief's columns), so the product costs ``O(support * slots)``; ``acc_w`` (``[S]``, zero) is
     scratch, left zero. ``W`` as in :mod:`dpefe._src.kernels.novelty`.
     """
+    qs, supp, nsupp, bg = belief
     base, total, fill, idx, val = counts
+    bgp, nt, acc, touched = prediction
     S = qs.shape[1]
     dense = bg[n] > 0.0
     bgw = 0.0
@@ -408,12 +431,13 @@ def plan_efe_one(n, belief, g, out):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def reset(rows, obs, prior, a_kind, a_rows, tol, belief):  # pragma: no cover - compiled
+def reset(rows, obs, prior, likelihood, tol, belief):  # pragma: no cover - compiled
     """The first belief of an episode: ``post = max(prior, f) max(A[o, :], f) / Z`` from a dense ``prior [k, S]``
     (``D``), with entries at or below ``tol`` set to 0 and the others renormalised; ``O(S)`` per run."""
     qs, supp, nsupp, bg = belief
     S = qs.shape[1]
-    indptr, indices, data = a_rows
+    a_kind = likelihood.kind
+    indptr, indices, data = likelihood.row_indptr, likelihood.row_indices, likelihood.row_data
     w = np.empty(S)
     for i in range(rows.size):
         n, o = rows[i], obs[i]

@@ -1,8 +1,9 @@
 """The risk and ambiguity of a state distribution that is a flat background plus sparse entries (compiled).
 
 A distribution ``p [S]`` here is ``p[s] = x0`` for every state but ``n`` entries ``p[idx[j]] = x0 + scale * val[j]``
-(a column of a :class:`~dpefe._src.tables.ColumnTable`, or a predicted belief). Its outcome distribution is
-``qo = A @ p`` and (eq. 27, the dense version is :mod:`dpefe._src.efe`)::
+(a column of a :class:`~dpefe._src.tables.ColumnTable`, or a predicted belief), handed over as
+``dist = (x0, idx, val, n, scale)``; the likelihood is a :class:`~dpefe._src.kernels.records.SharedLikelihood`.
+Its outcome distribution is ``qo = A @ p`` and (eq. 27, the dense version is :mod:`dpefe._src.efe`)::
 
     risk      = KL(qo || C) = sum_o qo log qo - qo log C
     ambiguity = sum_s p[s] H(A[:, s])
@@ -31,8 +32,9 @@ def xlogx(x):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def risk_identity(x0, idx, val, n, scale, S, lc, sum_lc):  # pragma: no cover - compiled
+def risk_identity(dist, S, lc, sum_lc):  # pragma: no cover - compiled
     """``KL(p || C)`` for ``A = I`` (see the module docstring); ``sum_lc = sum_o log C_o``."""
+    x0, idx, val, n, scale = dist
     r = 0.0
     lc_entries = 0.0
     for j in range(n):
@@ -46,14 +48,15 @@ def risk_identity(x0, idx, val, n, scale, S, lc, sum_lc):  # pragma: no cover - 
 
 
 @njit(cache=True, inline="always")
-def risk_csc(x0, idx, val, n, scale, a_csc, lc, r_lc, q, mark, touched):  # pragma: no cover - compiled
-    """``KL(A @ p || C)`` for a known ``A`` (see the module docstring).
-
-    ``a_csc = (indptr, indices, data, r, log r, [sum r, sum f(r)])`` with ``r = A @ 1`` (``log r`` 0 where
-    ``r = 0``); ``r_lc = r . log C``; ``q``, ``mark`` (``[O]``, zero) and ``touched`` (``[O]``) are scratch, left
-    zero.
+def risk_csc(dist, likelihood, lc, r_lc, scratch):  # pragma: no cover - compiled
+    """``KL(A @ p || C)`` for a known ``A`` (see the module docstring), from its columns, row sums ``r = A @ 1``
+    and ``[sum r, sum f(r)]``; ``r_lc = r . log C``; ``scratch = (q, mark, touched)``: ``q``, ``mark`` (``[O]``,
+    zero) and ``touched`` (``[O]``), left zero.
     """
-    indptr, indices, data, rsum, log_r, stats = a_csc
+    x0, idx, val, n, scale = dist
+    q, mark, touched = scratch
+    indptr, indices, data = likelihood.col_indptr, likelihood.col_indices, likelihood.col_data
+    rsum, log_r, stats = likelihood.row_sums, likelihood.log_row_sums, likelihood.sums
     nt = 0
     one = np.uint64(1)
     for j in range(n):
@@ -85,8 +88,9 @@ def risk_csc(x0, idx, val, n, scale, a_csc, lc, r_lc, q, mark, touched):  # prag
 
 
 @njit(cache=True, inline="always")
-def ambiguity(x0, idx, val, n, scale, h, sum_h):  # pragma: no cover - compiled
+def ambiguity(dist, h, sum_h):  # pragma: no cover - compiled
     """``sum_s p[s] H(A[:, s])`` with ``h = H(A)`` ``[S]`` and ``sum_h = sum(h)``."""
+    x0, idx, val, n, scale = dist
     a = x0 * sum_h
     for j in range(n):
         a += scale * val[j] * h[idx[j]]
@@ -94,22 +98,23 @@ def ambiguity(x0, idx, val, n, scale, h, sum_h):  # pragma: no cover - compiled
 
 
 @njit(cache=True, inline="always")
-def preference_sums(lc, rsum, a_kind):  # pragma: no cover - compiled
+def preference_sums(lc, likelihood):  # pragma: no cover - compiled
     """``(sum_o log C_o, r . log C)`` of log-preferences ``lc [O]``, which the risks above take: the first for
-    ``A = I`` (``a_kind`` 0), the second for a known ``A`` (``a_kind`` 1, with row sums ``rsum``); the other is 0."""
-    if a_kind == 1:
-        return 0.0, np.dot(rsum, lc)
+    ``A = I`` (kind 0), the second for a known ``A`` (kind 1, with row sums ``r``); the other is 0."""
+    if likelihood.kind == 1:
+        return 0.0, np.dot(likelihood.row_sums, lc)
     return lc.sum(), 0.0
 
 
 @njit(cache=True, inline="always")
-def state_efe(x0, idx, val, n, scale, S, a_kind, a_csc, lc, sums, h, sum_h, with_ambiguity, q, mark, touched):  # noqa: E501  # pragma: no cover
-    """Risk (``A = I`` for ``a_kind`` 0, else the known ``A`` of ``a_csc``) plus, ``with_ambiguity``, the ambiguity
-    of the background-plus-entries distribution (module docstring); ``sums`` from :func:`preference_sums`."""
-    if a_kind == 0:
-        g = risk_identity(x0, idx, val, n, scale, S, lc, sums[0])
+def state_efe(dist, S, likelihood, lc, sums, with_ambiguity, scratch):  # pragma: no cover - compiled
+    """Risk (``A = I`` for kind 0, else the known ``A``) plus, ``with_ambiguity``, the ambiguity of the
+    background-plus-entries distribution ``dist`` (module docstring); ``sums`` from :func:`preference_sums`,
+    ``scratch`` that of :func:`risk_csc`."""
+    if likelihood.kind == 0:
+        g = risk_identity(dist, S, lc, sums[0])
     else:
-        g = risk_csc(x0, idx, val, n, scale, a_csc, lc, sums[1], q, mark, touched)
+        g = risk_csc(dist, likelihood, lc, sums[1], scratch)
     if with_ambiguity:
-        g += ambiguity(x0, idx, val, n, scale, h, sum_h)
+        g += ambiguity(dist, likelihood.entropy, likelihood.entropy_sum)
     return g

@@ -10,22 +10,24 @@ __all__ = ["step_copies", "move_copy"]
 
 
 @njit(cache=True)
-def step_copies(tables, on_observation, rows, actions, u, position, observation, goal, terminated):  # pragma: no cover
+def step_copies(tables, on_observation, rows, actions, u, copies):  # pragma: no cover - compiled
     """Move copies ``rows`` with ``actions[rows]`` and the uniforms ``u [k, 2]`` (move, observation), in place.
 
     ``tables = (move_p, move_s, obs_p, obs_s)`` ``[S, U, K]``; ``on_observation``: the goal is tested on the
-    observation (reference noise) rather than on the next state, which is then observed exactly.
+    observation (reference noise) rather than on the next state, which is then observed exactly; ``copies`` a
+    :class:`~dpefe._src.kernels.records.CopyState`.
     """
     for i in range(rows.size):
         n = rows[i]
-        move_copy(tables, on_observation, n, actions[n], u[i, 0], u[i, 1], position, observation, goal, terminated)
+        move_copy(tables, on_observation, copies, n, actions[n], u[i, 0], u[i, 1])
 
 
 @njit(cache=True, inline="always")
-def move_copy(tables, on_observation, n, a, u_move, u_obs, position, observation, goal, terminated):  # noqa: E501  # pragma: no cover
+def move_copy(tables, on_observation, copies, n, a, u_move, u_obs):  # pragma: no cover - compiled
     """Copy ``n``'s move under action ``a`` with the uniforms ``u_move``, ``u_obs``, in place (the rules of
     :func:`step_copies`); returns ``(observation, terminated)``."""
     move_p, move_s, obs_p, obs_s = tables
+    position, observation, goal, terminated = copies.position, copies.observation, copies.goal, copies.terminated
     s = position[n]
     nxt = move_s[s, a, sample_row(move_p[s, a], u_move)]
     o = obs_s[nxt, a, sample_row(obs_p[nxt, a], u_obs)]

@@ -19,44 +19,42 @@ __all__ = ["immediate_efe", "backward_induction"]
 
 
 @njit(cache=True, parallel=True)
-def immediate_efe(table, rows, lc, a_kind, a_csc, h, with_ambiguity, novelty, memo, out):  # pragma: no cover - compiled
+def immediate_efe(table, rows, lc, likelihood, terms, memo, out):  # pragma: no cover - compiled
     """``out[i, u, s] = risk + ambiguity - novelty * novelty_B`` of ``B[:, s, u]`` of table row ``rows[i]``
     (``G[T-1]``); the plans run in parallel.
 
     Args:
-        table: ``(base, total, fill, idx, val)`` arrays of the table.
+        table: the table's :class:`~dpefe._src.kernels.records.TableArrays`.
         lc: ``[k, O]`` log-preferences of each plan.
-        a_kind: 0 for ``A = I``, 1 for a known ``A`` given as ``a_csc`` (:func:`~dpefe._src.kernels.efe.risk_csc`).
-        h: ``[S]`` entropy of each column of ``A`` (zeros for ``A = I``).
-        novelty: the weight of the novelty of each column (:func:`~dpefe._src.kernels.novelty.column_novelty`;
-            the table then holds Dirichlet counts), 0 for none.
+        likelihood: a :class:`~dpefe._src.kernels.records.SharedLikelihood`.
+        terms: an :class:`~dpefe._src.kernels.records.EFETerms`: the ambiguity, and the weight of the novelty of
+            each column (:func:`~dpefe._src.kernels.novelty.column_novelty`; the table then holds Dirichlet
+            counts), 0 for none.
         memo: the terms of each table row's last plan and the columns they came from (the arrays of
             :class:`~dpefe._src.planning.dp._TermMemo`), or empty arrays for none. A column equal to its copy
-            there, under the same ``lc``, ``with_ambiguity`` and ``novelty``, takes its term from the memo: the
-            same numbers, as a term is a pure function of them. ``rows`` must then differ from each other (each
-            plan rewrites its row's memo).
+            there, under the same ``lc``, ambiguity and novelty, takes its term from the memo: the same numbers,
+            as a term is a pure function of them. ``rows`` must then differ from each other (each plan rewrites
+            its row's memo).
     """
     O = lc.shape[1]
-    sum_h = h.sum()
     keep = memo[0].size > 0
     for i in prange(rows.size):
         scratch = (np.zeros(O), np.zeros(O, dtype=np.int8), np.zeros(O, dtype=np.int64))
-        _immediate_one(table, rows[i], lc[i], a_kind, a_csc, h, sum_h, with_ambiguity, novelty, memo, keep, scratch,
-                       out[i])  # fmt: skip
+        _immediate_one(table, rows[i], lc[i], likelihood, terms, memo, scratch, out[i])
         if keep:
-            _remember(rows[i], lc[i], with_ambiguity, novelty, table, out[i], memo)
+            _remember(rows[i], lc[i], terms, table, out[i], memo)
 
 
 @njit(cache=True, _nrt=False)  # no reference counts (see kernels.rollout): each column's calls counted their arrays
-def _immediate_one(table, r, lci, a_kind, a_csc, h, sum_h, with_ambiguity, novelty, memo, keep, scratch, out):  # noqa: E501  # pragma: no cover
+def _immediate_one(table, r, lci, likelihood, terms, memo, scratch, out):  # pragma: no cover - compiled
     """:func:`immediate_efe` of table row ``r`` under ``lci [O]`` into ``out [U, S]``; ``scratch`` the zero
     arrays ``(q, mark, touched)`` of :func:`~dpefe._src.kernels.efe.risk_csc`, left zero."""
     base, total, fill, idx, val = table
     m_valid, m_key, m_lc, m_term = memo[0], memo[1], memo[2], memo[8]
-    q, mark, touched = scratch
+    with_ambiguity, novelty = terms.ambiguity, terms.novelty
     S, U = base.shape[1], base.shape[2]
-    sums = preference_sums(lci, a_csc[3], a_kind)
-    same = keep and m_valid[r] and m_key[r, 0] == with_ambiguity and m_key[r, 1] == novelty
+    sums = preference_sums(lci, likelihood)
+    same = memo[0].size > 0 and m_valid[r] and m_key[r, 0] == with_ambiguity and m_key[r, 1] == novelty
     if same:
         for o in range(lci.size):
             if m_lc[r, o] != lci[o]:
@@ -70,10 +68,7 @@ def _immediate_one(table, r, lci, a_kind, a_csc, h, sum_h, with_ambiguity, novel
             inv = 1.0 / total[r, s, u]
             x0 = base[r, s, u] * inv
             ids, vs = idx[r, s, u], val[r, s, u]
-            g = state_efe(
-                x0, ids, vs, fill[r, s, u], inv, S, a_kind, a_csc, lci, sums, h, sum_h, with_ambiguity, q, mark,
-                touched,
-            )  # fmt: skip
+            g = state_efe((x0, ids, vs, fill[r, s, u], inv), S, likelihood, lci, sums, with_ambiguity, scratch)
             if novelty > 0.0:
                 g -= novelty * column_novelty(base[r, s, u], total[r, s, u], fill[r, s, u], vs, S)
             out[u, s] = g
@@ -95,9 +90,9 @@ def _column_as_memo(r, s, u, table, memo):  # pragma: no cover - compiled
 
 
 @njit(cache=True, _nrt=False)  # not inlined: inlined in the prange body, its last stores were lost (numba 0.68)
-def _remember(r, lci, with_ambiguity, novelty, table, terms, memo):  # pragma: no cover - compiled
-    """Copy table row ``r``'s columns (their slots one after another), ``lci`` and the plan's ``terms [U, S]``
-    into ``memo``."""
+def _remember(r, lci, key, table, terms, memo):  # pragma: no cover - compiled
+    """Copy table row ``r``'s columns (their slots one after another), ``lci``, the key ``(ambiguity, novelty)``
+    of ``key`` (:class:`~dpefe._src.kernels.records.EFETerms`) and the plan's ``terms [U, S]`` into ``memo``."""
     base, total, fill, idx, val = table
     m_valid, m_key, m_lc, m_base, m_total, m_start, m_idx, m_val, m_term = memo
     S, U = base.shape[1], base.shape[2]
@@ -116,8 +111,8 @@ def _remember(r, lci, with_ambiguity, novelty, table, terms, memo):  # pragma: n
     m_start[r, S * U] = n
     for o in range(lci.size):
         m_lc[r, o] = lci[o]
-    m_key[r, 0] = with_ambiguity
-    m_key[r, 1] = novelty
+    m_key[r, 0] = key.ambiguity
+    m_key[r, 1] = key.novelty
     m_valid[r] = True
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from .. import checks
 from ..efe import column_efe, column_novelty, novelty_weights
 from ..errors import ConfigError, IntractableError, ModelError
+from ..kernels.records import EFETerms
 from ..model import Dirichlet, GenerativeModel
 from ..tables import ColumnTable
 from .inputs import (
@@ -47,7 +48,15 @@ from .inputs import (
     shared_likelihood,
 )
 
-__all__ = ["dp_efe", "efe_at_belief", "TablePlanner", "backward_recursion", "SPARSE_SHARE", "SPARSE_MIN_STATES"]
+__all__ = [
+    "dp_efe",
+    "efe_at_belief",
+    "TablePlanner",
+    "backward_recursion",
+    "refuse_unaffordable_plans",
+    "SPARSE_SHARE",
+    "SPARSE_MIN_STATES",
+]
 
 #: A dense ``B`` is planned as a table when at most this share of each column's entries exceed its minimum ...
 SPARSE_SHARE = 0.2
@@ -106,7 +115,7 @@ def dp_efe(
     novelty = novelty_scale(novelty, learned=learns(model), owner="dp_efe")
     batch = np.broadcast_shapes(model.batch_shape, log_c.shape[:-1])
     R = int(np.prod(batch, dtype=np.int64))
-    _refuse_unaffordable(R, T, model.num_actions, model.num_states)
+    refuse_unaffordable_plans(R, T, model.num_actions, model.num_states)
     G = np.empty((R, T, model.num_actions, model.num_states))
     lc = np.ascontiguousarray(np.broadcast_to(log_c, batch + log_c.shape[-1:]).reshape(R, -1))
     for rows, plan in _plans(model, batch, exploit_structure):
@@ -118,9 +127,9 @@ def dp_efe(
 Plan = Callable[..., None]
 
 
-def _refuse_unaffordable(R: int, T: int, U: int, S: int) -> None:
+def refuse_unaffordable_plans(R: int, T: int, U: int, S: int) -> None:
     """One :class:`IntractableError` naming the bytes when the plans ``G [R, T, U, S]`` need more than the
-    planners' memory limit (half the memory available now, as for every planner)."""
+    planners' memory limit (half the memory available now, as for every planner): dp_efe's and a DPEFE agent's."""
     from .memory import format_bytes, resolve_memory_limit
 
     need, limit = 8.0 * R * T * U * S, resolve_memory_limit(None)
@@ -273,14 +282,14 @@ class TablePlanner:
         t, lik = self.table, self.likelihood
         if table_rows is None:
             table_rows = np.zeros(rows.size, dtype=np.int64) if t.runs == 1 else rows
-        arrays = (t.base, t.total, t.fill, t.idx, t.val)
+        arrays = t.arrays
         table_rows = np.ascontiguousarray(table_rows, dtype=np.int64)
         immediate = np.empty((rows.size, *t.cols[::-1]))
         lc = np.ascontiguousarray(log_c, dtype=float)
         eta = float(novelty) if self.dirichlet else 0.0
         distinct = np.unique(table_rows).size == table_rows.size  # each plan rewrites its row's memo
         memo = self._memo.arrays(t, table_rows, lc.shape[1]) if self._memo is not None and distinct else _NO_MEMO
-        immediate_efe(arrays, table_rows, lc, lik.kind, lik.csc, lik.h, bool(ambiguity), eta, memo, immediate)
+        immediate_efe(arrays, table_rows, lc, lik, EFETerms(bool(ambiguity), eta, False), memo, immediate)
         backward_induction(arrays, table_rows, immediate, int(T), float(gamma), G, np.asarray(rows, dtype=np.int64))
 
 

@@ -3,13 +3,12 @@ the likelihood in the forms the compiled kernels read."""
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 import scipy.sparse as sp
 
 from .. import checks
 from ..errors import ConfigError, ModelError
+from ..kernels.records import SharedLikelihood
 from ..maths import entropy
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 
@@ -51,33 +50,26 @@ def model_and_args(
     return GenerativeModel.create(first, B, C, log_C=log_C), dict(named)
 
 
-class SharedLikelihood(NamedTuple):
-    """A likelihood shared by every run, as the kernels read it: ``kind`` 0 for ``A = I`` (``csc`` unused), 1 for
-    a known ``A`` as ``csc = (indptr, indices, data, r, log r, [sum r, sum r log r])`` with the row sums
-    ``r = A @ 1``; ``h`` is ``H(A[:, s])`` ``[S]``."""
-
-    kind: int
-    csc: tuple[np.ndarray, ...]
-    h: np.ndarray
-
-
 def shared_likelihood(A: object, num_states: int) -> SharedLikelihood | None:
-    """``A`` as a :class:`SharedLikelihood`, or None when it differs between runs (batched or learned). An identity
-    matrix, dense or sparse, is :class:`FullyObserved`."""
+    """``A`` as a :class:`~dpefe._src.kernels.records.SharedLikelihood`, or None when it differs between runs
+    (batched or learned). An identity matrix, dense or sparse, is :class:`FullyObserved`."""
     if isinstance(A, FullyObserved) or _is_identity(A):
-        empty = np.zeros(1, dtype=np.int64)
-        none = np.zeros(1)
-        return SharedLikelihood(0, (empty, empty, none, none, none, np.zeros(2)), np.zeros(num_states))
+        empty, none = np.zeros(1, dtype=np.int64), np.zeros(1)
+        unused = (empty, empty, none, empty, empty, none, none, none, np.zeros(2))
+        return SharedLikelihood(0, *unused, np.zeros(num_states), 0.0)
     if isinstance(A, Dirichlet) or (isinstance(A, np.ndarray) and A.ndim != 2):
         return None
     csc = sp.csc_array(A)
     csc.sum_duplicates()
+    csr = sp.csr_array(csc)
+    csr.sum_duplicates()  # sorted: the observation update visits a row's states in order
     rsum = np.asarray(csc.sum(axis=1), dtype=float).ravel()
     log_r = np.log(np.where(rsum > 0, rsum, 1.0))
     stats = np.array([rsum.sum(), float(np.sum(rsum * log_r))])
     h = entropy(A, axis=0) if isinstance(A, np.ndarray) else _sparse_entropy(csc)
-    arrays = (csc.indptr.astype(np.int64), csc.indices.astype(np.int64), csc.data.astype(float), rsum, log_r, stats)
-    return SharedLikelihood(1, arrays, h)
+    rows = (csr.indptr.astype(np.int64), csr.indices.astype(np.int64), csr.data.astype(float))
+    columns = (csc.indptr.astype(np.int64), csc.indices.astype(np.int64), csc.data.astype(float))
+    return SharedLikelihood(1, *rows, *columns, rsum, log_r, stats, h, float(h.sum()))
 
 
 def _is_identity(A: object) -> bool:

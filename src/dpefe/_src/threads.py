@@ -1,0 +1,47 @@
+"""Stepping disjoint sets of runs in parallel threads, for compiled loops that release the GIL.
+
+A compiled rollout (:mod:`dpefe._src.kernels.rollout`) advances each run alone, so its runs can be split into
+chunks stepped at once. numba's parallel loops cannot take the named records those loops read (records of records),
+so the chunks run in Python threads instead, as many as numba's thread count (``numba.set_num_threads``,
+``NUMBA_NUM_THREADS``); the first in the calling thread. A run's numbers do not depend on its chunk.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from itertools import pairwise
+
+import numpy as np
+
+__all__ = ["in_parallel"]
+
+_pool: tuple[int, int, ThreadPoolExecutor] | None = None  # (process id, workers, pool)
+
+
+def in_parallel(step: Callable[[np.ndarray, tuple], None], rows: np.ndarray, out: tuple) -> None:
+    """Call ``step(rows[lo:hi], part)`` for chunks of ``rows`` at once, ``part`` the same slices of each array of
+    ``out``; return when every chunk is done (an error in one is raised here)."""
+    from numba import get_num_threads
+
+    chunks = max(1, min(rows.size, get_num_threads()))
+    bounds = np.arange(chunks + 1) * rows.size // chunks
+    parts = [(rows[lo:hi], type(out)(*(x[lo:hi] for x in out))) for lo, hi in pairwise(bounds)]
+    if chunks == 1:
+        step(*parts[0])
+        return
+    futures = [_threads(chunks - 1).submit(step, *part) for part in parts[1:]]
+    try:
+        step(*parts[0])
+    finally:
+        for future in futures:
+            future.result()
+
+
+def _threads(workers: int) -> ThreadPoolExecutor:
+    """This process's pool of at least ``workers`` threads (a pool made before a fork has no threads after it)."""
+    global _pool
+    if _pool is None or _pool[0] != os.getpid() or _pool[1] < workers:
+        _pool = (os.getpid(), workers, ThreadPoolExecutor(workers, thread_name_prefix="dpefe-chunk"))
+    return _pool[2]
