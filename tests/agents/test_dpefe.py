@@ -365,3 +365,30 @@ def test_small_moves_of_the_model_add_up_to_a_change():
         versions.append(int(agent.model_version[0]))
     np.testing.assert_allclose(agent.B[0, :, 0, 0], [5 / 6, 1 / 6])
     assert versions == [0, 1, 1, 1]  # 1/6 + 1/12 > 0.2 at the second step; then 1/20 + 1/30 is not yet
+
+
+@pytest.mark.parametrize("horizon", [0, -3, 2.5, True])
+def test_one_horizon_rule_for_the_experiment_the_agents_and_dp_efe(horizon):
+    """The horizon is checked by one rule (a whole number ``T >= 1``) wherever it is given."""
+    from dpefe import CAIFAgent, ConfigError, Experiment, dp_efe
+    from dpefe._src.agents.dpefe import DPEFEConfig
+
+    for make in (
+        lambda: Experiment(agents=("dpefe",), horizon=horizon),
+        lambda: DPEFEConfig(horizon=horizon),
+        lambda: CAIFAgent.Config(horizon=horizon),
+        lambda: dp_efe(np.eye(2), np.stack([np.eye(2)] * 2, axis=-1), np.full(2, 0.5), horizon),
+    ):
+        with pytest.raises(ConfigError, match="horizon"):
+            make()
+
+
+def test_a_dpefe_agent_whose_plans_cannot_fit_is_refused_with_the_bytes_as_dp_efe_is():
+    from dpefe import IntractableError, dp_efe
+
+    task = paper_task("maze-11x11")
+    with pytest.raises(IntractableError, match=r"horizon: the plans G \[2, 1000000000, 4, 50\] .* need"):
+        build_agent("dpefe", task, [0, 1], horizon=10**9)
+    B = np.stack([np.eye(50)] * 4, axis=-1)
+    with pytest.raises(IntractableError, match=r"horizon: the plans G \[1, 1000000000, 4, 50\] .* need"):
+        dp_efe(np.eye(50), B, np.full(50, 1 / 50), 10**9)

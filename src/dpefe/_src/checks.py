@@ -110,7 +110,8 @@ def choice(field: str, value: object, choices: type[E]) -> E:
 
 
 def horizon(value: object) -> int:
-    """A planning horizon ``T >= 1``."""
+    """A planning horizon ``T >= 1``: the one rule of every planner, agent and experiment (a horizon whose plans
+    cannot fit in memory is refused by its planner, with the bytes)."""
     return whole_number("horizon", value, low=1)
 
 

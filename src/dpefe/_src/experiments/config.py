@@ -163,7 +163,7 @@ class Experiment:
         )
         checks.settle(self, "episodes", checks.whole_number("episodes", self.episodes, low=1, high=10**6))
         if self.horizon is not None:
-            checks.settle(self, "horizon", checks.whole_number("horizon", self.horizon, low=1, high=10**5))
+            checks.settle(self, "horizon", checks.horizon(self.horizon))
             if not any(a in PLANNING_AGENTS for a in self.agents):
                 raise ConfigError(
                     "horizon",
