@@ -344,3 +344,56 @@ def test_the_rows_do_not_depend_on_the_number_of_processes(tmp_path, sweep, work
     subprocess.run(argv, check=True, capture_output=True, timeout=600)
     assert _rows(tmp_path / "results.sqlite") == expected
     tally(f"rows compared, {workers} worker process(es) against serial", len(expected))
+
+
+@pytest.fixture
+def dropped_sigterm():
+    """A SIGTERM raised inside a callback from C (as numba's compiler calls Python back), whose exception Python
+    prints as unraisable and drops; the record of the signal is cleared afterwards."""
+    import ctypes
+
+    from dpefe._src import errors
+
+    callback = ctypes.CFUNCTYPE(None)(lambda: errors.raise_terminated(signal.SIGTERM, None))
+    yield callback
+    errors._sigterm_received.clear()
+    errors._dropped_stops.clear()
+
+
+@trust("signals", "python")
+def test_a_sigterm_python_drops_in_a_callback_from_c_stops_the_runner_where_it_next_looks(dropped_sigterm, capsys):
+    from dpefe._src import cli
+    from dpefe._src.errors import Terminated
+    from dpefe._src.experiments.runner import _Heartbeat
+
+    heartbeat = _Heartbeat(None)
+    with pytest.raises(Terminated), cli._sigterm_unwinds():
+        dropped_sigterm()  # returns: the exception was dropped
+        heartbeat.add(1)
+    assert "Exception ignored" not in capsys.readouterr().err
+
+
+@trust("signals", "python")
+def test_a_sigterm_python_drops_after_the_last_step_still_ends_the_command_as_terminated(dropped_sigterm):
+    from dpefe._src import cli
+
+    def handler(args):
+        dropped_sigterm()
+        return 0
+
+    parser = cli.build_parser()
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(cli, "build_parser", lambda: _Only(parser, handler))
+        assert cli.main(["list"]) == 143
+
+
+class _Only:
+    """A parser whose command runs ``handler``."""
+
+    def __init__(self, parser, handler) -> None:
+        self.parser, self.handler = parser, handler
+
+    def parse_args(self, argv):
+        args = self.parser.parse_args(argv)
+        args.handler = self.handler
+        return args

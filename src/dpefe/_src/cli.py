@@ -18,7 +18,14 @@ from typing import NoReturn
 
 import numpy as np
 
-from .errors import ExperimentFailed, InputError, raise_terminated, stop_reason
+from .errors import (
+    ExperimentFailed,
+    InputError,
+    keep_dropped_stop,
+    raise_pending_stop,
+    raise_terminated,
+    stop_reason,
+)
 from .version import __version__
 
 EPILOG = "Run 'dpefe COMMAND --help' for the options of a command."
@@ -473,16 +480,20 @@ def stopped(how: BaseException | int, *, before: bool = False) -> int:
 
 @contextlib.contextmanager
 def _sigterm_unwinds():
-    """Within the block, SIGTERM raises :class:`Terminated` instead of ending the process at once; outside the main
-    thread, or where SIGTERM is ignored, it changes nothing."""
+    """Within the block, SIGTERM raises :class:`Terminated` instead of ending the process at once, and a Ctrl-C or
+    SIGTERM whose exception Python drops (raised in a callback from C) is kept and raised where the runner next
+    looks; outside the main thread, or where SIGTERM is ignored, it changes nothing."""
     if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGTERM) is signal.SIG_IGN:
         yield
         return
-    previous = signal.signal(signal.SIGTERM, raise_terminated)
+    previous, hook = signal.signal(signal.SIGTERM, raise_terminated), sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: keep_dropped_stop(unraisable) or hook(unraisable)
     try:
         yield
+        raise_pending_stop()  # a stop dropped after the last point the runner looked
     finally:
         signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = hook
 
 
 if __name__ == "__main__":

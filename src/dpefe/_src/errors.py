@@ -51,6 +51,28 @@ def raise_terminated(number: int, frame: object) -> None:
     raise Terminated
 
 
+#: A stop whose exception Python dropped: raised inside a callback from C (numba's compiler calls Python back while
+#: it compiles), it was printed as unraisable and the command went on. :func:`raise_pending_stop` raises it again.
+_dropped_stops: list[KeyboardInterrupt] = []
+
+
+def keep_dropped_stop(unraisable: object) -> bool:
+    """For ``sys.unraisablehook``: keep a dropped Ctrl-C or SIGTERM (to be raised at the next safe point) and say
+    so; anything else is not ours to keep."""
+    exc = getattr(unraisable, "exc_value", None)
+    if isinstance(exc, KeyboardInterrupt):
+        _dropped_stops.append(exc)
+        return True
+    return False
+
+
+def raise_pending_stop() -> None:
+    """Raise a stop that a signal asked for but Python dropped (:func:`keep_dropped_stop`); called where the runner
+    may stop, between its steps."""
+    if _dropped_stops:
+        raise _dropped_stops.pop()
+
+
 def stop_reason(exc: BaseException) -> str:
     """``"terminated"`` (SIGTERM) or ``"interrupted"`` (Ctrl-C) for a ``KeyboardInterrupt``. Ray turns a
     :class:`Terminated` that lands in one of its waits into a plain ``KeyboardInterrupt``; the handler's record

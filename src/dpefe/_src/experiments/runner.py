@@ -16,7 +16,7 @@ import numpy as np
 
 from ..agents.protocol import Agent
 from ..agents.rollouts import compiled_rollout
-from ..errors import ConfigError
+from ..errors import ConfigError, raise_pending_stop
 from ..seeds import RunSeeds
 from .results import EpisodeRow, RunResult
 
@@ -184,6 +184,7 @@ class _Heartbeat:
         self.report, self.unreported, self.next = report, 0, time.perf_counter() + HEARTBEAT
 
     def add(self, steps: int) -> None:
+        raise_pending_stop()
         self.unreported += steps
         if self.report is not None and time.perf_counter() > self.next:
             self.flush()
