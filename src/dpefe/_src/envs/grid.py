@@ -15,6 +15,7 @@ from ..errors import ConfigError
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from .maze import MAZE_NAMES, Maze, load_maze
 from .rules import NUM_ACTIONS, Noise, Variant, outcome_tables
+from .task import ReferenceMaze
 
 __all__ = ["GridTask", "paper_task"]
 
@@ -100,12 +101,26 @@ class GridTask:
 
     #: Agents learn ``B`` (the paper's agents) unless given the true model.
     default_model = "learned"
-    #: The paper's agents learn their preference when they first reach the goal.
-    log_C = None
+    #: The paper's agents do not learn the goal as absorbing (Algorithm 1).
+    learn_terminal = False
+    #: :meth:`describe` names every setting.
+    fully_described = True
 
     @property
     def name(self) -> str:
         return self.maze.name
+
+    @property
+    def label(self) -> str:
+        """``maze-11x11-deterministic``, ``maze-21x21-paper-goal-change-10``, ...: the maze, the rules in force and
+        the goal change."""
+        moves = f"-goal-change-{self.goal_change_every}" if self.goal_change_every else ""
+        return f"{self.maze.name}-{self.variant}{moves}"
+
+    @property
+    def reference_maze(self) -> ReferenceMaze:
+        """The maze's name, the goal and the goal change, as the published code's agents are set up with them."""
+        return ReferenceMaze(self.maze.name, self.goal, self.goal_change_every)
 
     def true_model(self) -> GenerativeModel:
         """The agents' true model: ``A`` (sparse; ``A = I`` when deterministic or in the reference noise model,

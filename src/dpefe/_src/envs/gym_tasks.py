@@ -162,6 +162,17 @@ class GymTask:
 
     # ---------------------------------------------------------------- the task
 
+    #: An episode ends on entering a terminal state, so a learned ``B`` would never see what follows it.
+    learn_terminal = True
+    #: :meth:`describe` holds a digest of the dynamics.
+    fully_described = False
+    #: The published code has no agents for it.
+    reference_maze = None
+
+    @property
+    def label(self) -> str:
+        return self.name
+
     @property
     def num_observations(self) -> int:
         return self.num_states

@@ -107,6 +107,16 @@ class TabularTask:
 
     #: Agents get the true model unless told to learn ``B``.
     default_model = "true"
+    #: An episode ends on entering a terminal state, so a learned ``B`` would never see what follows it.
+    learn_terminal = True
+    #: :meth:`describe` holds a digest of the arrays.
+    fully_described = False
+    #: The published code has no agents for it.
+    reference_maze = None
+
+    @property
+    def label(self) -> str:
+        return self.name
 
     def true_model(self) -> GenerativeModel:
         """The model the world simulates (with its preference)."""

@@ -26,11 +26,10 @@ from ..agents import AGENTS, AIFT1Agent, CAIFAgent, DPEFEAgent, SIAgent, SIDPEFE
 from ..agents.active_inference import ActiveInferenceAgent
 from ..agents.protocol import Agent
 from ..checks import Choice
-from ..envs.grid import GridTask
+from ..envs.task import ReferenceMaze, Task
 from ..errors import ConfigError
 from ..model import GenerativeModel
 from ..seeds import RunSeeds, SeedLike
-from .tasks import Task
 
 __all__ = [
     "build_agent", "Preset", "ModelKind", "REFERENCE_E", "PLANNING_AGENTS", "paper_prior", "FLAT_PRIOR",
@@ -61,25 +60,26 @@ REFERENCE_E = {"maze-11x11": 12000.0, "maze-21x21": 30000.0, "maze-31x31": 80000
 _REFERENCE_E_GOAL_CHANGE = {"maze-21x21": 40000.0, "maze-31x31": 40000.0}
 
 
-def reference_learns_timeout(agent: str, task: GridTask) -> bool:
-    """Whether the published script of ``agent`` on ``task`` hands a timed-out episode's last step to the agent.
+def reference_learns_timeout(agent: str, task: Task) -> bool:
+    """Whether the published script of ``agent`` on ``task`` (one the published code has agents for: its
+    ``reference_maze``) hands a timed-out episode's last step to the agent.
 
     The published environment truncates on step ``limit + 1`` and every script loops a fixed number of steps, so
     the last step of a time-out is learned only where the loop runs past the limit: DPEFE on the 11x11 mazes
     (15,000 steps against 10,000) and both agents on the 21x21 goal-change maze (whose environment, made anew at
     each goal change, falls back to a limit of 10,000). Elsewhere the loop stops at the limit (docs/agents.md).
     """
-    maze = task.maze.name
-    if task.goal_change_every:
-        return maze == "maze-21x21"
-    return agent == DPEFEAgent.name and maze == "maze-11x11"
+    maze = task.reference_maze
+    if maze.goal_change_every:
+        return maze.name == "maze-21x21"
+    return agent == DPEFEAgent.name and maze.name == "maze-11x11"
 
 
 #: Agents that plan over a horizon (``horizon=``, ``dpefe run --horizon``).
 PLANNING_AGENTS = tuple(cls.name for cls in (DPEFEAgent, CAIFAgent, SIAgent, SIDPEFEAgent))
 
 
-def paper_prior(task: GridTask, *, epsilon: float = FLAT_PRIOR) -> GenerativeModel:
+def paper_prior(task: Task, *, epsilon: float = FLAT_PRIOR) -> GenerativeModel:
     """The paper preset's model of ``task``: ``A`` known (the true sparse ``A`` in the paper's POMDP, else
     ``A = I``), ``B`` a flat Dirichlet prior of ``epsilon`` per entry, ``C`` to be learned, ``D`` uniform."""
     return task.learned_model(epsilon)
@@ -87,7 +87,7 @@ def paper_prior(task: GridTask, *, epsilon: float = FLAT_PRIOR) -> GenerativeMod
 
 def build_agent(
     name: str,
-    task: GridTask | Task,
+    task: Task,
     seeds: Sequence[SeedLike],
     *,
     preset: Preset | str = Preset.PAPER,
@@ -123,21 +123,20 @@ def build_agent(
         raise ConfigError("prior_count", f"not an option of {cls.__name__} (it has no generative model)")
     kind = checks.choice("model", model or task.default_model, ModelKind)
     if preset is Preset.REFERENCE:
-        if not isinstance(task, GridTask) or kind is ModelKind.TRUE:
+        if task.reference_maze is None or kind is ModelKind.TRUE:
             raise ConfigError("preset", "the reference preset is the published code's agents on the mazes")
-        return _reference(cls, task, runs, options)
+        return _reference(cls, task, task.reference_maze, runs, options)
     if issubclass(cls, ActiveInferenceAgent):
         count = checks.dirichlet_count("prior_count", options.pop("prior_count", FLAT_PRIOR))
         prior = task.true_model() if kind is ModelKind.TRUE else task.learned_model(count)
         if cls is AIFT1Agent and prior.log_C is not None:  # it learns its preference from the rewards (eq. 36)
             prior = dataclasses.replace(prior, log_C=None)
-        if not isinstance(task, GridTask):  # a learned B learns the task's terminal states as absorbing
-            options.setdefault("learn_terminal", True)
+        options.setdefault("learn_terminal", task.learn_terminal)
         return cls(prior, seeds=agent_seeds, **options)
     return cls(task.num_observations, task.num_actions, seeds=agent_seeds, **options)
 
 
-def _reference(cls: type[Agent], task: GridTask, runs: list[RunSeeds], options: dict) -> Agent:
+def _reference(cls: type[Agent], task: Task, maze: ReferenceMaze, runs: list[RunSeeds], options: dict) -> Agent:
     S, U = task.num_states, task.num_actions
     agent_seeds = [r.agent for r in runs]
     if "prior_count" in options:
@@ -146,11 +145,11 @@ def _reference(cls: type[Agent], task: GridTask, runs: list[RunSeeds], options: 
         options.setdefault("learn_timeout", reference_learns_timeout(cls.name, task))
     if cls is DPEFEAgent:
         return DPEFEAgent.reference(
-            S, U, seeds=agent_seeds, goal=task.goal, prior_seeds=[r.prior for r in runs], **options
+            S, U, seeds=agent_seeds, goal=maze.goal, prior_seeds=[r.prior for r in runs], **options
         )
     if cls is AIFT1Agent:
-        table = _REFERENCE_E_GOAL_CHANGE if task.goal_change_every else REFERENCE_E
-        options.setdefault("e", table.get(task.maze.name, REFERENCE_E["maze-11x11"]))
+        table = _REFERENCE_E_GOAL_CHANGE if maze.goal_change_every else REFERENCE_E
+        options.setdefault("e", table.get(maze.name, REFERENCE_E["maze-11x11"]))
         return AIFT1Agent.reference(S, U, seeds=agent_seeds, **options)
     if cls in (CAIFAgent, SIAgent):
         raise ConfigError("preset", f"the published code has no {cls.name!r} agent; use --preset paper")

@@ -33,11 +33,12 @@ from typing import Any, TypeVar
 
 from .. import checks
 from ..checks import Choice
-from ..envs.grid import GridTask, paper_task
+from ..envs.grid import paper_task
 from ..envs.rules import Noise
+from ..envs.task import Task
 from ..errors import ConfigError
 from .agents import PLANNING_AGENTS, ModelKind, Preset
-from .tasks import Task, check_env, is_maze, make_task
+from .tasks import check_env, is_maze, make_task
 
 __all__ = ["Experiment", "Unit", "GoalChange", "ModelKind", "parse_setting", "load_toml"]
 
@@ -250,8 +251,8 @@ class Experiment:
 
     # ---------------------------------------------------------------- what it runs
 
-    def task(self) -> GridTask | Task:
-        """The task: a grid world (:class:`GridTask`) or another :class:`~dpefe._src.experiments.tasks.Task`.
+    def task(self) -> Task:
+        """The task (:class:`~dpefe._src.envs.task.Task`: a :class:`~dpefe.GridTask` for a maze).
 
         Built once per experiment and kept (a pickled experiment carries it to the workers): a model file is read
         once, so the rows come from the arrays whose digest the store keeps, even if the file changes mid-run. To
@@ -267,7 +268,7 @@ class Experiment:
             memo[key] = make()
         return memo[key]
 
-    def _build_task(self) -> GridTask | Task:
+    def _build_task(self) -> Task:
         if not is_maze(self.env):
             return make_task(self.env, self.env_options, max_steps=self.max_steps)
         return paper_task(
@@ -289,11 +290,7 @@ class Experiment:
         """The experiment's name in the store."""
         if self.name:
             return self.name
-        if not is_maze(self.env):
-            return self.task().name + ("" if self.model is None else f"-{self.model.value}-model")
-        name = f"{self.env}-{self.task().variant}"
-        name += f"-goal-change-{self.goal_change_every}" if self.goal_change_every else ""
-        return name + ("" if self.model is None else f"-{self.model.value}-model")
+        return self.task().label + ("" if self.model is None else f"-{self.model.value}-model")
 
     def seed_list(self) -> range:
         return range(self.seed_start, self.seed_start + self.seeds)
@@ -325,9 +322,9 @@ class Experiment:
         """The task and episode settings, as stored with the experiment."""
         task = self.task()
         config = {**task.describe(), "goal_change": self.goal_change.value, "episodes": self.episodes}
-        if self.model_kind.value != task.default_model or not is_maze(self.env):
+        if self.model_kind.value != task.default_model or not task.fully_described:
             config["model"] = self.model_kind.value
-        if not is_maze(self.env):  # the task's describe() holds a digest of its numbers; the options name them
+        if not task.fully_described:  # its describe() holds a digest of its numbers; the options name them
             config.setdefault("options", json.loads(json.dumps(dict(self.env_options), sort_keys=True)))
         return config
 

@@ -12,8 +12,7 @@
 a ``TabularTask``      the same from Python
 =====================  ===============================================================================
 
-Every task offers what the runner and the agents need (:class:`Task`): its sizes and time-out, ``N`` copies as a
-vector env with autoreset disabled, the agents' true model and their learned-model prior, and its settings.
+Every task offers what the runner and the agents need (:class:`~dpefe._src.envs.task.Task`).
 """
 
 from __future__ import annotations
@@ -22,16 +21,17 @@ import functools
 import json
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from .. import checks
 from ..envs.maze import MAZE_NAMES
+from ..envs.task import Task
 from ..errors import ConfigError
 from ..model import GenerativeModel
 
-__all__ = ["Task", "make_task", "is_maze", "load_model_task", "ENV_KINDS", "env_names"]
+__all__ = ["make_task", "is_maze", "load_model_task", "ENV_KINDS", "env_names"]
 
 #: The kinds of ``env`` besides the mazes (``MAZE_NAMES``), each with one line on it: the one list that
 #: ``--env``'s help, ``dpefe list`` and the refusal of an unknown ``env`` read.
@@ -45,26 +45,6 @@ ENV_KINDS: dict[str, str] = {
 def env_names() -> str:
     """Every kind of ``env``, the mazes first: ``maze-11x11, ..., tmaze, gym:ID, model:FILE.npz``."""
     return ", ".join((*MAZE_NAMES, *ENV_KINDS))
-
-
-class Task(Protocol):
-    """What an experiment needs of a task."""
-
-    name: str
-    num_states: int
-    num_observations: int
-    num_actions: int
-    max_steps: int
-    default_model: str
-    log_C: np.ndarray | None
-
-    def make_vector_env(self, num_envs: int) -> Any: ...
-
-    def true_model(self) -> GenerativeModel: ...
-
-    def learned_model(self, epsilon: float) -> GenerativeModel: ...
-
-    def describe(self) -> dict[str, Any]: ...
 
 
 def is_maze(env: object) -> bool:
