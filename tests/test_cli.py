@@ -159,9 +159,10 @@ def test_the_progress_bar_names_one_experiment_or_counts_several():
 
 def test_the_kinds_of_environment_are_one_list_that_help_list_and_refusals_read(capsys):
     from dpefe import MAZE_NAMES
-    from dpefe._src.experiments.tasks import ENV_KINDS
+    from dpefe._src.envs.kinds import ENV_KINDS
 
-    kinds = (*MAZE_NAMES, *ENV_KINDS)
+    kinds = [name for kind in ENV_KINDS for name in kind.names]
+    assert set(MAZE_NAMES) <= set(kinds)  # the mazes are one more kind
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     help_text = " ".join(capsys.readouterr().out.split())
@@ -171,4 +172,4 @@ def test_the_kinds_of_environment_are_one_list_that_help_list_and_refusals_read(
     refusal = capsys.readouterr().err
     for kind in kinds:
         assert kind in help_text and f"  {kind} " in listed and kind in refusal, kind
-    assert all(line in listed for line in ENV_KINDS.values())
+    assert all(kind.summary in listed for kind in ENV_KINDS)

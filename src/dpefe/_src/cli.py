@@ -136,8 +136,8 @@ def _add_backend(command) -> None:
 #: Options of ``dpefe run`` that describe the task and agents; a named experiment or TOML file fixes them.
 def _add_run(commands) -> None:
     """The ``run`` command and its options."""
+    from .envs.kinds import env_names
     from .envs.maze import MAZE_NAMES
-    from .experiments.tasks import env_names
 
     run = commands.add_parser(
         "run",
@@ -209,25 +209,18 @@ def _add_beside(parser) -> None:
 
 def _list(args: argparse.Namespace) -> int:
     from .agents import AGENTS
-    from .envs.grid import paper_task
-    from .envs.maze import MAZE_NAMES
+    from .envs.kinds import ENV_KINDS
     from .experiments.catalogue import CATALOGUE
-    from .experiments.tasks import ENV_KINDS
 
     print("agents (--agent):")
     width = max(len(n) for n in AGENTS)
     for name, cls in AGENTS.items():
         print(f"  {name:<{width}}  {cls.summary}")
     print("environments (--env; mazes take --stochastic [--noise paper|reference], --goal-change K):")
-    width = max(len(kind) for kind in (*MAZE_NAMES, *ENV_KINDS))
-    for name in MAZE_NAMES:
-        task = paper_task(name)
-        print(
-            f"  {name:<{width}}  {task.num_states} free cells, goal {task.goal}, "
-            f"step penalty {task.step_penalty:g}, time-out {task.max_steps}"
-        )
-    for kind, line in ENV_KINDS.items():
-        print(f"  {kind:<{width}}  {line}")
+    width = max(len(name) for kind in ENV_KINDS for name in kind.names)
+    for kind in ENV_KINDS:
+        for name in kind.names:
+            print(f"  {name:<{width}}  {kind.line(name)}")
     print("experiments (dpefe run NAME; every one: dpefe reproduce):")
     width = max(len(n) for n in CATALOGUE)
     for name, entry in CATALOGUE.items():

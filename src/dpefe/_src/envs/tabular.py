@@ -7,12 +7,16 @@ The world samples ``s_0 ~ D``, ``o_t ~ A[:, s_t]`` and ``s_{t+1} ~ B[:, s_t, u_t
 
 Each copy draws 2 uniforms per reset (start state, first observation) and 2 per step (next state, observation)
 from its own stream, so its trajectory depends only on its seed, its actions and its resets.
+
+The same arrays in an ``.npz`` file make a task too (:meth:`TabularTask.from_file`, ``--env model:FILE.npz``).
 """
 
 from __future__ import annotations
 
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium
@@ -92,6 +96,48 @@ class TabularTask:
         for x in (goal_mask, terminal_mask, reward):
             x.setflags(write=False)
         return cls(model, reward, terminal_mask, goal_mask, steps, str(name))
+
+    @classmethod
+    def from_file(cls, path: str | Path, *, max_steps: int | None = None) -> TabularTask:
+        """A task from an ``.npz`` file of arrays ``A``, ``B``, ``D`` (optional), ``C`` or ``log_C`` (optional),
+        ``goals`` (state indices), optional ``terminal`` (default: the goals), ``rewards`` ``[S]`` (default: 1 at a
+        goal) and ``max_steps`` (default 100, unless ``max_steps`` is given); the task is named after the file's stem.
+        """
+        path = Path(path)
+        try:
+            loaded = np.load(path, allow_pickle=False)
+            if not isinstance(loaded, np.lib.npyio.NpzFile):
+                raise ValueError("it holds one array, not an .npz archive of named arrays")
+            with loaded as data:
+                arrays = {k: data[k] for k in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise ConfigError("env", f"cannot read the model file {path}: {str(exc) or type(exc).__name__}") from None
+        known = {"A", "B", "C", "log_C", "D", "E", "goals", "terminal", "rewards", "max_steps"}
+        unknown = sorted(set(arrays) - known)
+        if unknown or "A" not in arrays or "B" not in arrays:
+            problem = f"holds an unknown array {unknown[0]!r}" if unknown else "needs arrays A and B"
+            raise ConfigError("env", f"the model file {path} {problem} (arrays: {', '.join(sorted(known))})")
+        for name in ("A", "B"):
+            if arrays[name].size == 0:
+                raise ConfigError("env", f"the model file {path} holds an empty {name} (shape {arrays[name].shape})")
+        model = GenerativeModel.create(
+            arrays["A"], arrays["B"], arrays.get("C"), arrays.get("D"), arrays.get("E"), log_C=arrays.get("log_C")
+        )
+        stored = arrays.get("max_steps", np.array(100))
+        if stored.ndim != 0 or not checks.is_whole(stored.item()):
+            raise ConfigError(
+                "max_steps", f"the model file {path} holds max_steps {stored.tolist()!r}, not a whole number"
+            )
+        steps = checks.whole_number("max_steps", stored.item() if max_steps is None else max_steps, low=1, high=10**9)
+        terminal = arrays.get("terminal")
+        return cls.create(
+            model,
+            goals=arrays.get("goals", np.zeros(0, dtype=int)).tolist(),
+            terminal=None if terminal is None else terminal.tolist(),
+            rewards=arrays.get("rewards"),
+            max_steps=steps,
+            name=path.stem,
+        )
 
     @property
     def num_states(self) -> int:

@@ -33,12 +33,11 @@ from typing import Any, TypeVar
 
 from .. import checks
 from ..checks import Choice
-from ..envs.grid import paper_task
+from ..envs.kinds import EnvKind, env_kind, make_task, name_of_env
 from ..envs.rules import Noise
 from ..envs.task import Task
 from ..errors import ConfigError
 from .agents import PLANNING_AGENTS, ModelKind, Preset
-from .tasks import check_env, is_maze, make_task
 
 __all__ = ["Experiment", "Unit", "GoalChange", "ModelKind", "parse_setting", "load_toml"]
 
@@ -76,7 +75,7 @@ class Experiment:
     Attributes:
         name: its name in the store (default: from the task, e.g. ``maze-11x11-deterministic``).
         description: one line for ``dpefe list`` and the report.
-        env: the task (:mod:`dpefe._src.experiments.tasks`): a maze (``maze-11x11``, ``maze-21x21``,
+        env: the task (:mod:`dpefe._src.envs.kinds`): a maze (``maze-11x11``, ``maze-21x21``,
             ``maze-31x31``), ``tmaze``, ``gym:ID``, ``model:FILE.npz``, or a :class:`~dpefe.TabularTask`.
         env_options: the task's options (not for the mazes), e.g. ``{"map_name": "8x8"}`` for
             ``gym:FrozenLake-v1`` or ``{"validity": 0.9}`` for ``tmaze``.
@@ -127,8 +126,8 @@ class Experiment:
             raise ConfigError("name", f"expected a non-empty string, got {self.name!r}")
         if not isinstance(self.description, str):
             raise ConfigError("description", f"expected a string, got {self.description!r}")
-        check_env(self.env)
-        checks.settle(self, "env_options", _check_env_options(self.env_options, self.env))
+        kind = env_kind(self.env)
+        checks.settle(self, "env_options", _check_env_options(self.env_options, self.env, kind))
         if self.model is not None:  # TOML and --set read model=true as a boolean
             checks.settle(
                 self, "model", checks.choice("model", "true" if self.model is True else self.model, ModelKind)
@@ -173,19 +172,19 @@ class Experiment:
         if self.batch_size is not None:
             checks.settle(self, "batch_size", checks.whole_number("batch_size", self.batch_size, low=1))
         checks.settle(self, "keep_preferences", checks.flag("keep_preferences", self.keep_preferences))
-        if not is_maze(self.env):
-            self._check_not_maze()
+        self._check_task_fields(kind)
 
-    def _check_not_maze(self) -> None:
-        """The maze-only fields keep their defaults on other tasks; the reference preset is the mazes'."""
-        maze_only = {
+    def _check_task_fields(self, kind: EnvKind) -> None:
+        """The task's fields that ``kind`` is not built from keep their defaults; the reference preset needs a kind
+        the published code has agents for."""
+        given = {
             "stochastic": self.stochastic, "noise": self.noise is not Noise.PAPER,
             "goal_change_every": self.goal_change_every is not None, "step_penalty": self.step_penalty is not None,
         }  # fmt: skip
-        for name, set_ in maze_only.items():
-            if set_:
-                raise ConfigError(name, f"is a setting of the mazes, not of {_env_name(self.env)}")
-        if self.preset is Preset.REFERENCE:
+        for name, set_ in given.items():
+            if set_ and name not in kind.settings:
+                raise ConfigError(name, f"is a setting of the mazes, not of {name_of_env(self.env)}")
+        if self.preset is Preset.REFERENCE and not kind.reference_preset:
             raise ConfigError("preset", "the reference preset is the published code's agents on the mazes")
 
     # ---------------------------------------------------------------- building
@@ -252,7 +251,8 @@ class Experiment:
     # ---------------------------------------------------------------- what it runs
 
     def task(self) -> Task:
-        """The task (:class:`~dpefe._src.envs.task.Task`: a :class:`~dpefe.GridTask` for a maze).
+        """The task (:class:`~dpefe._src.envs.task.Task`: a :class:`~dpefe.GridTask` for a maze), built by
+        :func:`~dpefe._src.envs.kinds.make_task`.
 
         Built once per experiment and kept (a pickled experiment carries it to the workers): a model file is read
         once, so the rows come from the arrays whose digest the store keeps, even if the file changes mid-run. To
@@ -269,16 +269,8 @@ class Experiment:
         return memo[key]
 
     def _build_task(self) -> Task:
-        if not is_maze(self.env):
-            return make_task(self.env, self.env_options, max_steps=self.max_steps)
-        return paper_task(
-            self.env,
-            stochastic=self.stochastic,
-            noise=self.noise,
-            goal_change_every=self.goal_change_every,
-            step_penalty=self.step_penalty,
-            max_steps=self.max_steps,
-        )
+        settings = {name: getattr(self, name) for name in env_kind(self.env).settings}
+        return make_task(self.env, self.env_options, max_steps=self.max_steps, **settings)
 
     @property
     def model_kind(self) -> ModelKind:
@@ -379,15 +371,10 @@ def load_toml(path: str | Path) -> list[Experiment]:
     return [Experiment.from_mapping(mapping, required=("agents",))]
 
 
-def _env_name(env: object) -> str:
-    return env if isinstance(env, str) else type(env).__name__
-
-
-def _check_env_options(options: object, env: object) -> dict[str, Any]:
+def _check_env_options(options: object, env: object, kind: EnvKind) -> dict[str, Any]:
     if not isinstance(options, Mapping):
         raise ConfigError("env_options", f"expected a table of the task's options, got {options!r}")
-    if options and is_maze(env):
-        raise ConfigError("env_options", f"{env} takes no options (use stochastic, noise, goal_change_every, ...)")
+    kind.check_options(env, options)
     for key, value in options.items():
         _check_value(f"env_options.{key}", value)
     return dict(options)
