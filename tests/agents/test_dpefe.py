@@ -367,9 +367,9 @@ def test_small_moves_of_the_model_add_up_to_a_change():
     assert versions == [0, 1, 1, 1]  # 1/6 + 1/12 > 0.2 at the second step; then 1/20 + 1/30 is not yet
 
 
-@pytest.mark.parametrize("horizon", [0, -3, 2.5, True])
+@pytest.mark.parametrize("horizon", [0, -3, 2.5, True, 10**5 + 1])
 def test_one_horizon_rule_for_the_experiment_the_agents_and_dp_efe(horizon):
-    """The horizon is checked by one rule (a whole number ``T >= 1``) wherever it is given."""
+    """The horizon is checked by one rule (a whole number ``1 <= T <= 10**5``) wherever it is given."""
     from dpefe import CAIFAgent, ConfigError, Experiment, dp_efe
     from dpefe._src.agents.dpefe import DPEFEConfig
 
@@ -387,8 +387,9 @@ def test_a_dpefe_agent_whose_plans_cannot_fit_is_refused_with_the_bytes_as_dp_ef
     from dpefe import IntractableError, dp_efe
 
     task = paper_task("maze-11x11")
-    with pytest.raises(IntractableError, match=r"horizon: the plans G \[2, 1000000000, 4, 50\] .* need"):
-        build_agent("dpefe", task, [0, 1], horizon=10**9)
+    seeds = list(range(10**4))
+    with pytest.raises(IntractableError, match=r"horizon: the plans G \[10000, 100000, 4, 50\] .* need"):
+        build_agent("dpefe", task, seeds, horizon=10**5)
     B = np.stack([np.eye(50)] * 4, axis=-1)
-    with pytest.raises(IntractableError, match=r"horizon: the plans G \[1, 1000000000, 4, 50\] .* need"):
-        dp_efe(np.eye(50), B, np.full(50, 1 / 50), 10**9)
+    with pytest.raises(IntractableError, match=r"horizon: the plans G \[10000, 100000, 4, 50\] .* need"):
+        dp_efe(np.eye(50), B, log_C=np.zeros((10**4, 50)), horizon=10**5)

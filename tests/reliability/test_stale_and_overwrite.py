@@ -286,8 +286,9 @@ def test_a_horizon_whose_plans_cannot_fit_is_intractable_with_the_bytes():
     from dpefe import IntractableError, dp_efe
 
     B = np.stack([np.eye(3)] * 2, axis=-1)
-    with pytest.raises(IntractableError, match=r"horizon: the plans G \[1, 1000000000, 2, 3\] .* need 44.7 GiB"):
-        dp_efe(np.eye(3), B, np.full(3, 1 / 3), 10**9)
+    log_C = np.zeros((10**4, 3))  # 10,000 preferences planned at once
+    with pytest.raises(IntractableError, match=r"horizon: the plans G \[10000, 100000, 2, 3\] .* need 44.7 GiB"):
+        dp_efe(np.eye(3), B, log_C=log_C, horizon=10**5)
 
 
 @trust("one line", "cli")

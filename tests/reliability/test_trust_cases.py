@@ -231,12 +231,17 @@ def test_a_planner_refuses_a_model_that_is_not_one(planner, case):
 @pytest.mark.parametrize(
     "call",
     [
-        lambda: dp_efe(A, B, C, 10**9),
-        lambda: dp_efe(A, B, C, 2**40),
+        lambda: dp_efe(A, B, log_C=np.zeros((10**4, A.shape[0])), horizon=10**5),
+        lambda: dp_efe(A, B, log_C=np.zeros((2**20, A.shape[0])), horizon=10**4),
         lambda: caif_efe(A, B, C, D, 40),
         lambda: si_efe(A, B, C, D, 40, prune=False),
     ],
-    ids=["dp_efe T = 1e9", "dp_efe T = 2**40", "caif_efe 2**40 policies", "unpruned si_efe T = 40"],
+    ids=[
+        "dp_efe T = 1e5, 1e4 plans",
+        "dp_efe T = 1e4, 2**20 plans",
+        "caif_efe 2**40 policies",
+        "unpruned si_efe T = 40",
+    ],  # fmt: skip
 )
 def test_work_that_cannot_fit_is_intractable_with_its_size(call):
     with pytest.raises(IntractableError) as caught:

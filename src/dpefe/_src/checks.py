@@ -109,10 +109,14 @@ def choice(field: str, value: object, choices: type[E]) -> E:
         raise ConfigError(field, f"expected one of {allowed}, got {value!r}") from None
 
 
+#: The longest planning horizon (the experiments' bound since their first version, now every planner's too).
+MAX_HORIZON = 10**5
+
+
 def horizon(value: object) -> int:
-    """A planning horizon ``T >= 1``: the one rule of every planner, agent and experiment (a horizon whose plans
-    cannot fit in memory is refused by its planner, with the bytes)."""
-    return whole_number("horizon", value, low=1)
+    """A planning horizon ``1 <= T <= MAX_HORIZON``: the one rule of every planner, agent and experiment (plans of
+    a shorter horizon that cannot fit in memory are refused by their planner, with the bytes)."""
+    return whole_number("horizon", value, low=1, high=MAX_HORIZON)
 
 
 def precision(field: str, value: object) -> float:

@@ -28,12 +28,9 @@ STEPS_PER_CALL = 100_000
 
 
 def compiled_rollout(env, agent, *, tally, heartbeat, actions: np.ndarray):
-    """The compiled rollout of ``agent`` on ``env``, or None when the pair has none (the runner then steps the
-    batch through ``act``, ``step`` and ``observe``)."""
-    from ..envs.vector import GridWorldVectorEnv
-
-    if type(env) is not GridWorldVectorEnv:
-        return None
+    """The compiled rollout of ``agent`` on ``env``, a grid world's vector env (:class:`~dpefe.GridWorldVectorEnv`,
+    which the runner checks: agents know no environment class), or None when the agent has none (the runner then
+    steps the batch through ``act``, ``step`` and ``observe``)."""
     rollout = _ROLLOUTS.get(type(agent))  # a subclass may change any step, so it is stepped by the runner
     if rollout is None or (rollout is not TabularGridRollout and not _sparse(agent)):
         return None

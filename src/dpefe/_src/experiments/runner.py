@@ -16,6 +16,7 @@ import numpy as np
 
 from ..agents.protocol import Agent
 from ..agents.rollouts import compiled_rollout
+from ..envs.vector import GridWorldVectorEnv
 from ..errors import ConfigError, raise_pending_stop
 from ..seeds import RunSeeds
 from .results import EpisodeRow, RunResult
@@ -69,7 +70,8 @@ def run_batch(
     active = np.arange(N)
     actions = np.zeros(N, dtype=np.int64)
     heartbeat = _Heartbeat(on_steps)
-    rollout = compiled_rollout(env, agent, tally=tally, heartbeat=heartbeat, actions=actions) if compiled else None
+    on_grid = compiled and type(env) is GridWorldVectorEnv  # not a subclass, which may change any step
+    rollout = compiled_rollout(env, agent, tally=tally, heartbeat=heartbeat, actions=actions) if on_grid else None
     while active.size:
         if rollout is not None:
             ended, outcome = rollout.advance(active)
