@@ -66,7 +66,7 @@ def _in_the_agent(agent, planner, repeats: int) -> str:
     G = np.empty((1, HORIZON, agent.num_actions, agent.num_states))
     plan = seconds(lambda: planner.plan(rows_, agent.log_C[rows_], HORIZON, cfg.gamma, cfg.ambiguity, G), repeats)
     agent.plan(rows_)
-    read = seconds(lambda: agent.engine.plan_efe(rows_, agent._G, steps), repeats)
+    read = seconds(lambda: agent.engine.plan_efe(rows_, agent.plans.G, steps), repeats)
     dense = seconds(lambda: agent.engine.dense_model(0), repeats)
     search = seconds(lambda: agent._plan_values(rows_, steps), repeats)
     rows = [

@@ -1,4 +1,5 @@
-"""The ``dpefe`` command: thin — it parses, calls :mod:`dpefe._src.experiments`, prints.
+"""The ``dpefe`` command: it parses the command line, hands what it asks for to :mod:`dpefe._src.experiments`
+(``request.requested_experiments`` resolves it), and prints.
 
 Bad input ends the command with one line on standard error and exit status 2; nothing already in the results
 store is lost (each finished run was written in its own transaction).
@@ -21,6 +22,7 @@ import numpy as np
 from .errors import (
     ExperimentFailed,
     InputError,
+    forget_dropped_stops,
     keep_dropped_stop,
     raise_pending_stop,
     raise_terminated,
@@ -487,6 +489,7 @@ def _sigterm_unwinds():
     finally:
         signal.signal(signal.SIGTERM, previous)
         sys.unraisablehook = hook
+        forget_dropped_stops()  # a stop kept after the one being handled would be a second one
 
 
 if __name__ == "__main__":

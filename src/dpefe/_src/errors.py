@@ -70,7 +70,14 @@ def raise_pending_stop() -> None:
     """Raise a stop that a signal asked for but Python dropped (:func:`keep_dropped_stop`); called where the runner
     may stop, between its steps."""
     if _dropped_stops:
-        raise _dropped_stops.pop()
+        stop = _dropped_stops[0]
+        _dropped_stops.clear()  # one stop, however many signals were dropped
+        raise stop
+
+
+def forget_dropped_stops() -> None:
+    """Forget the stops kept by :func:`keep_dropped_stop` (the command has stopped, or ended)."""
+    _dropped_stops.clear()
 
 
 def stop_reason(exc: BaseException) -> str:

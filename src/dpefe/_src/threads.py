@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from itertools import pairwise
 
 import numpy as np
@@ -35,13 +35,17 @@ def in_parallel(step: Callable[[np.ndarray, tuple], None], rows: np.ndarray, out
     try:
         step(*parts[0])
     finally:
-        for future in futures:
-            future.result()
+        wait(futures)  # no chunk left writing the arrays once this returns or raises (a Ctrl-C waits too)
+    for future in futures:
+        future.result()  # the first chunk's error, if any, was raised above
 
 
 def _threads(workers: int) -> ThreadPoolExecutor:
-    """This process's pool of at least ``workers`` threads (a pool made before a fork has no threads after it)."""
+    """This process's pool of at least ``workers`` threads (a pool made before a fork has no threads after it);
+    called from the thread that steps the runs."""
     global _pool
     if _pool is None or _pool[0] != os.getpid() or _pool[1] < workers:
+        if _pool is not None and _pool[0] == os.getpid():
+            _pool[2].shutdown(wait=False)  # idle: in_parallel waits for its chunks
         _pool = (os.getpid(), workers, ThreadPoolExecutor(workers, thread_name_prefix="dpefe-chunk"))
     return _pool[2]

@@ -303,28 +303,32 @@ class ActiveInferenceAgent(Agent):
         self._start_episode(rows, obs)
 
     def act(self, rows: np.ndarray | None = None) -> np.ndarray:
+        from ..kernels.streams import sample_rows  # numba is imported on first use
+
         rows = self.rows(rows)
         p = self._action_probabilities(rows)
         actions = np.empty(rows.size, dtype=np.intp)
-        self.engine.sample(p, self.random.draw(rows), actions)
+        sample_rows(p, self.random.draw(rows), actions)
         self._after_act(rows, actions)
         return actions
 
     def observe(self, actions, observations, rewards, terminated, truncated, rows=None) -> None:
+        from ..kernels.rules import learned_steps
+
         rows = self.rows(rows)
         k = rows.size
         actions = self._indices("actions", actions, k, self.num_actions)
         obs = self._indices("observations", observations, k, self.num_obs)
         rewards = np.asarray(rewards, dtype=float).reshape(-1)
         terminated = np.asarray(terminated, dtype=bool).reshape(-1)
-        timed_out = None
-        if not self.config.learn_timeout:
-            timed_out = np.broadcast_to(np.asarray(truncated, dtype=bool).reshape(-1), (k,)) & ~terminated
-        if timed_out is None or not timed_out.any():
+        truncated = np.ascontiguousarray(np.broadcast_to(np.asarray(truncated, dtype=bool).reshape(-1), (k,)))
+        learned = np.empty(k, dtype=bool)
+        learned_steps(bool(self.config.learn_timeout), terminated, truncated, learned)
+        if learned.all():
             self._perceive(rows, actions, obs)
         else:
-            self._perceive(rows[~timed_out], actions[~timed_out], obs[~timed_out])
-            self._perceive(rows[timed_out], actions[timed_out], obs[timed_out], learn=False)
+            self._perceive(rows[learned], actions[learned], obs[learned])
+            self._perceive(rows[~learned], actions[~learned], obs[~learned], learn=False)
         self.t[rows] += 1
         self.total_steps[rows] += 1
         self._learn_preferences(rows, obs, rewards, terminated)

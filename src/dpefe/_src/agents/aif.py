@@ -24,7 +24,7 @@ import numpy as np
 from .. import checks
 from ..checks import Choice
 from ..errors import ConfigError
-from ..kernels.records import AIFRule, AIFState, Desirability, EFETerms, Stream, ZRule
+from ..kernels.records import AIFRule, AIFState, Desirability, EFETerms, PrecisionRule, Stream, ZRule
 from ..maths import softmax
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import SeedLike
@@ -182,14 +182,20 @@ class AIFT1Agent(ActiveInferenceAgent):
         cfg = self.config
         return ZRule(float(cfg.e), bool(cfg.reference_rule), float(np.exp(np.ones(1))[0]))
 
+    @property
+    def precision_rule(self) -> PrecisionRule:
+        """The action precision of each step (:func:`dpefe._src.kernels.rules.action_precision_one`)."""
+        cfg = self.config
+        initial = -1.0 if cfg.initial_alpha is None else float(cfg.initial_alpha)
+        return PrecisionRule(float(cfg.alpha), initial, int(cfg.initial_alpha_steps))
+
     def compiled_state(self) -> AIFState:
         """What the compiled rollout reads and updates in place (:class:`~dpefe._src.kernels.records.AIFState`;
         the sparse engine's)."""
         cfg, engine = self.config, self.engine
         learn = engine.counts is not None
         rule = AIFRule(
-            learn, float(cfg.alpha), -1.0 if cfg.initial_alpha is None else float(cfg.initial_alpha),
-            int(cfg.initial_alpha_steps),
+            learn, self.precision_rule,
             EFETerms(bool(cfg.ambiguity), float(cfg.novelty) if learn else 0.0,
                      cfg.preference_map is PreferenceMap.NORMALISE),
             bool(cfg.learn_timeout), self.drift_rule, self.z_rule,
@@ -202,9 +208,10 @@ class AIFT1Agent(ActiveInferenceAgent):
         cfg = self.config
         normalise = cfg.preference_map is PreferenceMap.NORMALISE  # log C = log c, taken in the kernel
         efe = self.engine.one_step_efe(rows, self.c, cfg.ambiguity, cfg.novelty, log_of_c=normalise)
-        if cfg.initial_alpha is None:
-            return self._softmax_actions(efe)
-        alpha = np.where(self.t[rows] < cfg.initial_alpha_steps, cfg.initial_alpha, cfg.alpha)
+        from ..kernels.rules import action_precisions
+
+        alpha = np.empty(rows.size)
+        action_precisions(self.t[rows], self.precision_rule, alpha)
         return self._softmax_actions(efe, alpha)
 
     def _learn_preferences(

@@ -115,12 +115,6 @@ class SparseEngine:
         counts = self.counts if self.counts is not None else self.model
         return Perception(self.model.arrays, counts.arrays, self.lr, self.tol, self.likelihood)
 
-    def sample(self, p: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
-        """``out[i]``: the action of ``p [k, U]`` that the uniform ``u[i]`` picks."""
-        from ..kernels.streams import sample_rows
-
-        sample_rows(p, u, out)
-
     def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> None:
         from ..kernels import beliefs
 
@@ -267,12 +261,6 @@ class DenseEngine:
         if not isinstance(part, Dirichlet):
             return None
         return np.array(np.broadcast_to(part.dense_counts(), (runs, *shape)), dtype=float)
-
-    def sample(self, p: np.ndarray, u: np.ndarray, out: np.ndarray) -> None:
-        """``out[i]``: the action of ``p [k, U]`` that the uniform ``u[i]`` picks."""
-        from ..kernels.streams import sample_rows
-
-        sample_rows(p, u, out)
 
     def reset(self, rows: np.ndarray, obs: np.ndarray, prior: np.ndarray) -> np.ndarray | None:
         """The first belief of an episode; a learned ``A`` counts its observation (and, refreshed each step,

@@ -31,6 +31,8 @@ def compiled_rollout(env, agent, *, tally, heartbeat, actions: np.ndarray):
     """The compiled rollout of ``agent`` on ``env``, a grid world's vector env (:class:`~dpefe.GridWorldVectorEnv`,
     which the runner checks: agents know no environment class), or None when the agent has none (the runner then
     steps the batch through ``act``, ``step`` and ``observe``)."""
+    if getattr(env, "copies", None) is None:
+        return None
     rollout = _ROLLOUTS.get(type(agent))  # a subclass may change any step, so it is stepped by the runner
     if rollout is None or (rollout is not TabularGridRollout and not _sparse(agent)):
         return None

@@ -178,7 +178,7 @@ def _learn_column(counts, n, s, u, weight, posterior, inc):  # pragma: no cover 
 def observe(batch, todo, belief, model, counts, likelihood, step, out):  # pragma: no cover - compiled
     """One step of perception and learning for the runs ``rows[todo]`` (module docstring), in place.
 
-    ``todo`` (positions into the step's arrays and ``change``) is split into ``stop.size`` chunks, stepped in
+    ``todo`` (positions into the step's arrays and ``change``) is split into ``len(stop)`` chunks, stepped in
     parallel.
 
     Args:

@@ -34,6 +34,7 @@ __all__ = [
     "ZRule",
     "GoalRule",
     "ReplanRule",
+    "PrecisionRule",
     "RECEDING",
     "MODEL_CHANGE",
     "EPISODE",
@@ -191,13 +192,19 @@ class ReplanRule(NamedTuple):
     random_beyond: bool  # uniformly random actions once a followed plan is spent
 
 
+class PrecisionRule(NamedTuple):
+    """AIF (T = 1)'s action precision (:func:`dpefe._src.kernels.rules.action_precision_one`)."""
+
+    alpha: float
+    initial_alpha: float  # the precision of an episode's first steps (< 0: none)
+    initial_steps: int  # how many steps of each episode take it
+
+
 class AIFRule(NamedTuple):
     """AIF (T = 1)'s settings in its compiled step."""
 
     learn: bool  # B is learned
-    alpha: float
-    initial_alpha: float  # < 0: none
-    initial_alpha_steps: int
+    precision: PrecisionRule
     terms: EFETerms
     learn_timeout: bool  # False: a step that times out is not learned (the published loop)
     drift: DriftRule

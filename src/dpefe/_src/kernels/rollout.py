@@ -26,7 +26,14 @@ from .actions import action_softmax_row
 from .beliefs import observe_one, observe_scratch, one_step_one, one_step_scratch, plan_efe_one
 from .grid import move_copy
 from .records import RANDOM
-from .rules import learn_desirability_one, learn_goal_one, note_drift_one, restart_plan_one
+from .rules import (
+    action_precision_one,
+    learn_desirability_one,
+    learn_goal_one,
+    learns_step_one,
+    note_drift_one,
+    restart_plan_one,
+)
 from .streams import sample_row
 from .tabular import epsilon_greedy_one, q_learn_one
 
@@ -96,15 +103,14 @@ def _advance_aif_one(n, budget, agent, world, tally, scratch):  # pragma: no cov
         # act (AIFT1Agent._action_probabilities, ActiveInferenceAgent.act)
         one_step_one(n, agent.belief, agent.perception.model, agent.perception.likelihood, agent.desirability.c,
                      rule.terms, efe_scratch, G)  # fmt: skip
-        scale = rule.initial_alpha if rule.initial_alpha >= 0.0 and t[n] < rule.initial_alpha_steps else rule.alpha
-        action_softmax_row(agent.log_E, scale, G, p)
+        action_softmax_row(agent.log_E, action_precision_one(t[n], rule.precision), G, p)
         u = sample_row(p, a_buf[n, a_next[n]])
         a_next[n] += 1
         tally.actions[n] = u
         o, r, end = _grid_step(n, u, world)
         tally.rewards[n] = r
         # perceive and learn (SparseEngine.observe, ActiveInferenceAgent.observe)
-        learning = rule.learn and (rule.learn_timeout or end or not truncated[n])
+        learning = rule.learn and learns_step_one(rule.learn_timeout, end, truncated[n])
         width = _perceive(n, u, o, learning, agent, obs_scratch)
         if width > 0:
             return GROW, k, width
@@ -234,7 +240,7 @@ def _advance_dpefe_one(n, budget, agent, deciding, world, tally, scratch):  # pr
     e_buf, e_next = world.stream
     truncated = world.copies.truncated
     obs_scratch, values, p = scratch
-    T, U = G.shape[1], G.shape[2]
+    T, U = rule.replan.horizon, G.shape[2]
     for k in range(budget):
         if a_next[n] + 1 > a_buf.shape[1]:
             return AGENT_STREAM, k, 0
@@ -258,7 +264,7 @@ def _advance_dpefe_one(n, budget, agent, deciding, world, tally, scratch):  # pr
         clock[n] += 1
         o, r, end = _grid_step(n, u, world)
         tally.rewards[n] = r
-        learning = rule.learn and (rule.learn_timeout or end or not truncated[n])
+        learning = rule.learn and learns_step_one(rule.learn_timeout, end, truncated[n])
         width = _perceive(n, u, o, learning, agent, obs_scratch)
         if width > 0:
             return GROW, k, width

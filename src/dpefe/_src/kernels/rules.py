@@ -5,7 +5,9 @@ batch forms here and the compiled rollouts (:mod:`dpefe._src.kernels.rollout`) t
 - :func:`learn_goal_one`: a goal learned by reaching it, and forgotten when it is seen without ending the episode
   (Algorithm 1);
 - :func:`learn_desirability_one`: AIF (T = 1)'s Z-learning of the desirabilities ``c`` (eq. 35-37);
-- :func:`restart_plan_one`: where DPEFE's followed plan restarts, and whether it must be recomputed first.
+- :func:`restart_plan_one`: where DPEFE's followed plan restarts, and whether it must be recomputed first;
+- :func:`action_precision_one`: AIF (T = 1)'s action precision, higher for an episode's first steps;
+- :func:`learns_step_one`: whether a step's transition is learned (not a time-out's, in the published loop).
 
 Each batch form loops over ``rows`` (distinct runs) in order; a run's rule reads and writes only that run's state,
 so the batch gives the numbers of the one-run form.
@@ -26,6 +28,10 @@ __all__ = [
     "learn_desirability_one",
     "restart_plans",
     "restart_plan_one",
+    "action_precisions",
+    "action_precision_one",
+    "learned_steps",
+    "learns_step_one",
 ]
 
 
@@ -144,3 +150,32 @@ def restart_plans(rows, plans, version, rule, replan):  # pragma: no cover - com
     """:func:`restart_plan_one` of each run ``rows[i]``; ``replan[i]``: its plan must be recomputed first."""
     for i in range(rows.size):
         replan[i] = restart_plan_one(rows[i], plans, version, rule)
+
+
+@njit(cache=True, inline="always")
+def action_precision_one(t, rule):  # pragma: no cover - compiled
+    """The action precision of a step ``t`` steps into its episode: ``rule.initial_alpha`` for the first
+    ``rule.initial_steps`` steps (when it is set, ``>= 0``), else ``rule.alpha``
+    (:class:`~dpefe._src.kernels.records.PrecisionRule`)."""
+    return rule.initial_alpha if rule.initial_alpha >= 0.0 and t < rule.initial_steps else rule.alpha
+
+
+@njit(cache=True)
+def action_precisions(t, rule, out):  # pragma: no cover - compiled
+    """``out[i]``: :func:`action_precision_one` of ``t[i]``."""
+    for i in range(t.size):
+        out[i] = action_precision_one(t[i], rule)
+
+
+@njit(cache=True, inline="always")
+def learns_step_one(learn_timeout, terminated, truncated):  # pragma: no cover - compiled
+    """Whether a step's transition is learned: always with ``learn_timeout``; else not when it timed out (truncated
+    without terminating: the published loop ends there without handing the agent its last observation)."""
+    return learn_timeout or terminated or not truncated
+
+
+@njit(cache=True)
+def learned_steps(learn_timeout, terminated, truncated, out):  # pragma: no cover - compiled
+    """``out[i]``: :func:`learns_step_one` of ``terminated[i]``, ``truncated[i]``."""
+    for i in range(terminated.size):
+        out[i] = learns_step_one(learn_timeout, terminated[i], truncated[i])

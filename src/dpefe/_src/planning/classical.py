@@ -152,7 +152,7 @@ def caif_efe(
         B: ``[S, S, U]`` transitions ``B[s', s, u]`` (or sparse slices, a :class:`~dpefe.Dirichlet` state).
         C: ``[O]`` preference over observations; zeros are allowed (logs are floored).
         qs: ``[S]`` current belief over states.
-        horizon: ``T >= 1``, the policy length.
+        horizon: ``1 <= T <= 10**5``, the policy length.
         ambiguity: include the expected-ambiguity term ``E_Q(s_t) H[A[:, s_t]]``.
         memory_limit: bytes the enumeration may use; default half of the memory available now.
         force: enumerate even when the estimate exceeds ``memory_limit``.

@@ -88,7 +88,7 @@ def dp_efe(
         B: ``[..., S, S, U]`` transitions ``B[s', s, u]``, a list of ``U`` scipy sparse ``[S, S]`` slices, or a
             :class:`~dpefe.Dirichlet` state (planned on its mean).
         C: ``[..., O]`` preference over observations; zeros are allowed (logs are floored).
-        horizon: ``T >= 1``, the number of decisions planned.
+        horizon: ``1 <= T <= 10**5``, the number of decisions planned.
         gamma: precision of the action distribution inside the plan, ``Q_k(u | s) = softmax(-gamma G[k, :, s])``.
         ambiguity: include the expected-ambiguity term (the paper's derivation drops it; with ``A = I`` it is 0).
         log_C: instead of ``C``, its logarithm ``[..., O]`` (e.g. pymdp's unnormalised log-preferences).

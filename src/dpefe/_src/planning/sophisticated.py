@@ -114,7 +114,7 @@ def si_search(
         B: ``[S, S, U]`` transitions ``B[s', s, u]`` (or sparse slices, a :class:`~dpefe.Dirichlet` state).
         C: ``[O]`` preference over observations; zeros are allowed (logs are floored).
         qs: ``[S]`` current belief over states (the root of the tree).
-        horizon: ``T >= 1``, the number of decisions searched (``T = 1``: the one-step EFE).
+        horizon: ``1 <= T <= 10**5``, the number of decisions searched (``T = 1``: the one-step EFE).
         gamma: precision of ``Q(u | o) = softmax(-gamma G)`` at the nodes below the root.
         ambiguity: include the expected-ambiguity term.
         prune: drop unlikely actions (below the root) and observations, as described in the module docstring.
