@@ -41,6 +41,7 @@ from .. import checks
 from ..digest import content_digest
 from ..errors import ConfigError, InputError
 from ..model import Dirichlet, FullyObserved, GenerativeModel
+from .task import TaskBeyondThePaper
 from .vector import CopiesVectorEnv
 
 __all__ = ["GymTask", "GymCopies", "DynamicsTable", "dynamics_table"]
@@ -105,7 +106,7 @@ def _goals_and_failures(ends: list, sources: list[int], num_states: int) -> tupl
     return goals, failures & ~goals
 
 
-class GymTask:
+class GymTask(TaskBeyondThePaper):
     """A Gymnasium id as a task.
 
     Args:
@@ -161,17 +162,6 @@ class GymTask:
             raise ConfigError("env_options", f"gym:{self.env_id} cannot be made with {options} ({exc!r})") from None
 
     # ---------------------------------------------------------------- the task
-
-    #: An episode ends on entering a terminal state, so a learned ``B`` would never see what follows it.
-    learn_terminal = True
-    #: :meth:`describe` holds a digest of the dynamics.
-    fully_described = False
-    #: The published code has no agents for it.
-    reference_maze = None
-
-    @property
-    def label(self) -> str:
-        return self.name
 
     @property
     def num_observations(self) -> int:

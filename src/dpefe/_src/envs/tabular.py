@@ -30,13 +30,14 @@ from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import UniformStreams, sample_categorical
 from ..tables import ColumnTable
 from .engine import check_seed, restart_streams
+from .task import TaskBeyondThePaper
 from .vector import CopiesVectorEnv
 
 __all__ = ["TabularTask", "TabularCopies", "TabularVectorEnv", "TabularEnv"]
 
 
 @dataclass(frozen=True, eq=False)
-class TabularTask:
+class TabularTask(TaskBeyondThePaper):
     """A POMDP task given by arrays; build it with :meth:`create`.
 
     Attributes:
@@ -153,16 +154,6 @@ class TabularTask:
 
     #: Agents get the true model unless told to learn ``B``.
     default_model = "true"
-    #: An episode ends on entering a terminal state, so a learned ``B`` would never see what follows it.
-    learn_terminal = True
-    #: :meth:`describe` holds a digest of the arrays.
-    fully_described = False
-    #: The published code has no agents for it.
-    reference_maze = None
-
-    @property
-    def label(self) -> str:
-        return self.name
 
     def true_model(self) -> GenerativeModel:
         """The model the world simulates (with its preference)."""

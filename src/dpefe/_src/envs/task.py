@@ -14,7 +14,7 @@ from typing import Any, NamedTuple, Protocol
 
 from ..model import GenerativeModel
 
-__all__ = ["Task", "ReferenceMaze"]
+__all__ = ["Task", "ReferenceMaze", "TaskBeyondThePaper"]
 
 
 class ReferenceMaze(NamedTuple):
@@ -77,3 +77,18 @@ class Task(Protocol):
     def describe(self) -> dict[str, Any]:
         """The task's settings, as stored with an experiment."""
         ...
+
+
+class TaskBeyondThePaper:
+    """What every task other than the paper's grid worlds declares (:class:`Task`): it is stored under its name,
+    agents learning ``B`` learn its terminal states as absorbing (an episode ends on entering one, so a learned
+    ``B`` would never see what follows it), :meth:`Task.describe` holds a digest of its numbers, and the published
+    code has no agents for it."""
+
+    learn_terminal = True
+    fully_described = False
+    reference_maze = None
+
+    @property
+    def label(self) -> str:
+        return self.name
