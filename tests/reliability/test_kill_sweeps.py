@@ -183,7 +183,14 @@ def test_sigterm_stops_the_command_and_its_workers_in_one_line(tmp_path, sweep):
 
 # -------------------------------------------------- SIGTERM and Ctrl-C on every backend, at every stage (issue 23)
 
-CONSOLE_SCRIPT = [sys.executable, "-c", "import sys, dpefe_cli; sys.exit(dpefe_cli.main())"]  # what `dpefe` runs
+#: What `dpefe` runs, started as from a terminal, with Python's own Ctrl-C handler: a test run started with SIGINT
+#: ignored (a background job of a non-interactive shell) hands that on, and the command keeps an ignored signal
+#: ignored, as `nohup` asks.
+CONSOLE_SCRIPT = [
+    sys.executable, "-c",
+    "import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); import dpefe_cli; "
+    "sys.exit(dpefe_cli.main())",
+]  # fmt: skip
 STATUS = {signal.SIGTERM: (143, "terminated"), signal.SIGINT: (130, "interrupted")}
 
 
