@@ -107,9 +107,6 @@ class UniformStreams:
     def __init__(self, seeds: Sequence[SeedLike], *, block: int = 512) -> None:
         if len(seeds) == 0:
             raise ConfigError("seeds", "at least one row is needed")
-        from .kernels.streams import take_uniforms
-
-        self._take = take_uniforms
         self._generators = [np.random.default_rng(s) for s in seeds]
         self._block = int(block)
         self._buffer = np.stack([g.random(self._block) for g in self._generators])
@@ -156,10 +153,12 @@ class UniformStreams:
         k = 1 if size is None else int(size)
         if k > self._block:
             raise ConfigError("size", f"at most {self._block} numbers per draw, got {k}")
+        from .kernels.streams import take_uniforms  # numba is imported on first use
+
         out = np.empty((rows.size, k))
         start = 0
         while True:
-            short = self._take(self._buffer, self._next, rows, k, start, out)
+            short = take_uniforms(self._buffer, self._next, rows, k, start, out)
             if short < 0:
                 return out[:, 0] if size is None else out
             self._refill(int(rows[short]))

@@ -25,12 +25,12 @@ def in_parallel(step: Callable[[np.ndarray, tuple], None], rows: np.ndarray, out
     ``out``; return when every chunk is done (an error in one is raised here)."""
     from numba import get_num_threads
 
-    chunks = max(1, min(rows.size, get_num_threads()))
+    chunks = min(rows.size, get_num_threads())
+    if chunks <= 1:  # one run, or one thread (the pool workers): no slices, no pool
+        step(rows, out)
+        return
     bounds = np.arange(chunks + 1) * rows.size // chunks
     parts = [(rows[lo:hi], type(out)(*(x[lo:hi] for x in out))) for lo, hi in pairwise(bounds)]
-    if chunks == 1:
-        step(*parts[0])
-        return
     futures = [_threads(chunks - 1).submit(step, *part) for part in parts[1:]]
     try:
         step(*parts[0])
