@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from dpefe import ConfigError, GridWorldVectorEnv, build_agent, paper_task, run_batch
+from dpefe._src import seeds as streams
 from dpefe._src.agents import rollouts
 from dpefe._src.agents.aif import AIFT1Agent
 from dpefe._src.agents.baselines import QLearningAgent
@@ -60,6 +61,7 @@ class Exits:
 
     def __init__(self, monkeypatch) -> None:
         self.seen: set[int] = set()
+        monkeypatch.setattr(streams, "MAX_BLOCK", streams.MIN_BLOCK)  # short runs run out of their numbers too
         for name in ("advance_aif_grid", "advance_dpefe_grid", "advance_tabular_grid"):
             monkeypatch.setattr(kernel, name, self._spy(getattr(kernel, name)))
 
@@ -216,6 +218,18 @@ def test_a_run_is_the_same_alone_and_in_a_batch_on_the_compiled_rollout():
     _, (alone, _, _) = _both(task, 5, seeds=[21])
     _, (batch, _, _) = _both(task, 5)
     assert alone[0].episodes == batch[SEEDS.index(21)].episodes
+
+
+@pytest.mark.parametrize("agent", ["random", "dpefe"])
+def test_the_rows_do_not_depend_on_how_many_numbers_the_streams_draw_ahead(agent, monkeypatch):
+    """A stream's block sets how often a compiled run returns for numbers, never which numbers it gets."""
+    task = paper_task("maze-11x11", stochastic=True, max_steps=300)
+    results = {}
+    for block in (streams.MIN_BLOCK, 4096):
+        monkeypatch.setattr(streams, "MAX_BLOCK", block)
+        results[block] = _both(task, 4, agent=agent)[1]
+        assert results[block][1].random.arrays[0].shape[1] == block
+    _assert_same(results[streams.MIN_BLOCK], results[4096])
 
 
 @pytest.mark.parametrize("agent", ["aif-t1", "dpefe", "dyna-q"])

@@ -28,7 +28,7 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["RunSeeds", "SeedLike", "UniformStreams", "sample_categorical", "as_rows", "CHILDREN"]
+__all__ = ["RunSeeds", "SeedLike", "UniformStreams", "stream_block", "sample_categorical", "as_rows", "CHILDREN"]
 
 SeedLike = int | np.random.SeedSequence
 
@@ -96,19 +96,31 @@ def as_rows(rows: np.ndarray | None, n: int) -> np.ndarray:
     return rows
 
 
+#: Bounds of a stream's block (numbers drawn ahead per row) and the numbers all its rows may hold ahead together
+#: (8 MB): a compiled rollout returns to Python when a run's block runs out, so a longer block is fewer returns.
+MIN_BLOCK, MAX_BLOCK, BUFFERED_NUMBERS = 512, 8192, 2**20
+
+
+def stream_block(rows: int) -> int:
+    """Numbers each of ``rows`` streams draws ahead: :data:`MAX_BLOCK` for up to 128 rows, shrinking so that all
+    rows hold :data:`BUFFERED_NUMBERS` together, and at least :data:`MIN_BLOCK`."""
+    return int(min(MAX_BLOCK, max(MIN_BLOCK, BUFFERED_NUMBERS // max(1, rows))))
+
+
 class UniformStreams:
     """N independent streams of ``U[0, 1)`` numbers, one ``Generator`` per row, drawn ahead in blocks.
 
     Args:
         seeds: one seed (int or ``SeedSequence``) per row.
-        block: how many numbers each row draws ahead at a time.
+        block: how many numbers each row draws ahead at a time; by default :func:`stream_block` of the rows. A row
+            hands out the same numbers whatever its block: the block sets only how often it is refilled.
     """
 
-    def __init__(self, seeds: Sequence[SeedLike], *, block: int = 512) -> None:
+    def __init__(self, seeds: Sequence[SeedLike], *, block: int | None = None) -> None:
         if len(seeds) == 0:
             raise ConfigError("seeds", "at least one row is needed")
         self._generators = [np.random.default_rng(s) for s in seeds]
-        self._block = int(block)
+        self._block = stream_block(len(seeds)) if block is None else int(block)
         self._buffer = np.stack([g.random(self._block) for g in self._generators])
         self._next = np.zeros(len(seeds), dtype=np.intp)
 
@@ -138,9 +150,9 @@ class UniformStreams:
 
     def _refill(self, r: int) -> None:
         """Row ``r`` keeps its unused numbers and draws the rest of a block after them."""
-        rest = self._buffer[r, self._next[r] :]
-        fresh = self._generators[r].random(self._block - rest.size)
-        self._buffer[r] = np.concatenate([rest, fresh])
+        row, kept = self._buffer[r], self._block - self._next[r]
+        row[:kept] = row[self._next[r] :]
+        self._generators[r].random(out=row[kept:])
         self._next[r] = 0
 
     def draw(self, rows: np.ndarray | None = None, size: int | None = None) -> np.ndarray:

@@ -33,6 +33,7 @@ engine), or numpy on dense arrays. Subclasses supply :meth:`ActiveInferenceAgent
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 from typing import ClassVar
 
@@ -270,11 +271,16 @@ class ActiveInferenceAgent(Agent):
 
     @property
     def goal_rule(self) -> GoalRule:
-        """How the agent learns its goal (:func:`dpefe._src.kernels.rules.learn_goal_one`)."""
-        uniform, floor = -np.log(self.num_obs), log_stable(np.zeros(1))[0]  # C uniform; log C of other outcomes
-        return GoalRule(bool(self.learns_goal), int(self.config.goal_doubt), float(uniform), float(floor))
+        """How the agent learns its goal (:func:`dpefe._src.kernels.rules.learn_goal_one`); it stops learning once
+        told its goals."""
+        return self._goal_rule if self.learns_goal else self._goal_rule._replace(learns=False)
 
-    @property
+    @functools.cached_property
+    def _goal_rule(self) -> GoalRule:
+        uniform, floor = -np.log(self.num_obs), log_stable(np.zeros(1))[0]  # C uniform; log C of other outcomes
+        return GoalRule(True, int(self.config.goal_doubt), float(uniform), float(floor))
+
+    @functools.cached_property
     def drift_rule(self) -> DriftRule:
         """When the learned model counts as changed (:func:`dpefe._src.kernels.rules.note_drift_one`): its drift is
         noted after every step when the means follow the counts each step."""
@@ -321,7 +327,9 @@ class ActiveInferenceAgent(Agent):
         obs = self._indices("observations", observations, k, self.num_obs)
         rewards = np.asarray(rewards, dtype=float).reshape(-1)
         terminated = np.asarray(terminated, dtype=bool).reshape(-1)
-        truncated = np.ascontiguousarray(np.broadcast_to(np.asarray(truncated, dtype=bool).reshape(-1), (k,)))
+        truncated = np.asarray(truncated, dtype=bool).reshape(-1)
+        if truncated.size != k:  # one flag for every row
+            truncated = np.ascontiguousarray(np.broadcast_to(truncated, (k,)))
         learned = np.empty(k, dtype=bool)
         learned_steps(bool(self.config.learn_timeout), terminated, truncated, learned)
         if learned.all():

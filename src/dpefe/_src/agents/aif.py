@@ -17,6 +17,7 @@ tables by the sparse engine), which is what classical, sophisticated and DP acti
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -176,13 +177,13 @@ class AIFT1Agent(ActiveInferenceAgent):
         """The Z-learning state of every run (the agent's arrays)."""
         return Desirability(self.c, self._last_obs, self._last_exp_reward)
 
-    @property
+    @functools.cached_property
     def z_rule(self) -> ZRule:
         """The Z-learning rule's settings (:func:`dpefe._src.kernels.rules.learn_desirability_one`)."""
         cfg = self.config
         return ZRule(float(cfg.e), bool(cfg.reference_rule), float(np.exp(np.ones(1))[0]))
 
-    @property
+    @functools.cached_property
     def precision_rule(self) -> PrecisionRule:
         """The action precision of each step (:func:`dpefe._src.kernels.rules.action_precision_one`)."""
         cfg = self.config

@@ -16,6 +16,7 @@ tried so far (the one just written included), each with the Q-learning update.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -137,7 +138,7 @@ class QLearningAgent(Agent):
         rows = self.rows(rows)
         self.obs[rows] = self._indices("observations", observations, rows.size, self.num_obs)
 
-    @property
+    @functools.cached_property
     def rule(self) -> QRule:
         """The settings the compiled steps read (:class:`~dpefe._src.kernels.records.QRule`)."""
         cfg = self.config

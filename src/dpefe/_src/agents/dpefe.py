@@ -21,6 +21,7 @@ code). A model "changed" when one of its means moved, in total since the last pl
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -209,7 +210,7 @@ class DPEFEAgent(ActiveInferenceAgent):
             self._G = np.zeros((self.num_runs, self.horizon, self.num_actions, self.num_states))
         return DPEFEPlans(self._G, self._plan_version, self._clock, self._episode_start)
 
-    @property
+    @functools.cached_property
     def replan_rule(self) -> ReplanRule:
         """When a followed plan restarts and is recomputed (:func:`dpefe._src.kernels.rules.restart_plan_one`)."""
         cfg = self.config
