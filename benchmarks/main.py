@@ -12,6 +12,7 @@ from .peers import peers
 from .planning import against_horizon, against_states, dense_against_bare_loop, replan
 from .si_dpefe import si_dpefe
 from .stepping import memory, rollouts, stepping, whole_episodes
+from .threads import threads
 
 SECTIONS: dict[str, Callable[[bool], list[str]]] = {
     "stepping": stepping,
@@ -24,6 +25,7 @@ SECTIONS: dict[str, Callable[[bool], list[str]]] = {
     "states": against_states,
     "peers": peers,
     "si-dpefe": si_dpefe,
+    "threads": threads,
 }
 
 

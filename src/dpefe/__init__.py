@@ -52,6 +52,7 @@ from ._src.public import (
 )
 from ._src.pymdp_models import from_pymdp, to_pymdp
 from ._src.seeds import RunSeeds
+from ._src.threads import get_threads, set_threads
 from ._src.version import __version__
 
 #: Public names that load a heavier module on first use: ``name -> (module, attribute)``.
@@ -102,6 +103,8 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "ACTION_NAMES",
+    "get_threads",
+    "set_threads",
     "from_pymdp",
     "to_pymdp",
     "si_dpefe_efe",

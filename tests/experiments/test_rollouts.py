@@ -18,6 +18,7 @@ import pytest
 
 from dpefe import ConfigError, GridWorldVectorEnv, build_agent, paper_task, run_batch
 from dpefe._src import seeds as streams
+from dpefe._src import threads as thread_policy
 from dpefe._src.agents import rollouts
 from dpefe._src.agents.aif import AIFT1Agent
 from dpefe._src.agents.baselines import QLearningAgent
@@ -234,14 +235,12 @@ def test_the_rows_do_not_depend_on_how_many_numbers_the_streams_draw_ahead(agent
 
 @pytest.mark.parametrize("agent", ["aif-t1", "dpefe", "dyna-q"])
 def test_the_rows_do_not_depend_on_how_many_threads_step_the_runs(agent, monkeypatch):
-    """The compiled rollout steps chunks of runs in threads, one chunk per thread of numba's count: one thread and
-    three give the same rows and the same state, run for run."""
-    import numba
-
+    """The compiled rollout steps chunks of runs in threads, as many as the thread policy gives (and the compiled
+    parallel calls run on that many, up to numba's): one thread and three give the same rows and state."""
     task = paper_task("maze-11x11", stochastic=True, max_steps=200)
     results = {}
     for threads in (1, 3):
-        monkeypatch.setattr(numba, "get_num_threads", lambda threads=threads: threads)
+        monkeypatch.setattr(thread_policy, "call_threads", lambda parts, seconds, n=threads: min(parts, n))
         made = build_agent(agent, task, SEEDS, preset="paper")
         env = GridWorldVectorEnv(task, len(SEEDS))
         rows = run_batch(env, made, seeds=SEEDS, env_seeds=[RunSeeds(s).env_int for s in SEEDS], episodes=4)
@@ -250,12 +249,10 @@ def test_the_rows_do_not_depend_on_how_many_threads_step_the_runs(agent, monkeyp
 
 
 def test_in_parallel_steps_every_run_once_in_chunks_and_raises_a_chunks_error(monkeypatch):
-    import numba
-
     from dpefe._src.kernels.records import Stops
     from dpefe._src.threads import in_parallel
 
-    monkeypatch.setattr(numba, "get_num_threads", lambda: 3)
+    monkeypatch.setattr(thread_policy, "call_threads", lambda parts, seconds: min(parts, 3))
     rows = np.arange(10, 17)
     out = Stops(*(np.zeros(rows.size, dtype=np.int64) for _ in range(3)))
     seen = []
@@ -265,7 +262,7 @@ def test_in_parallel_steps_every_run_once_in_chunks_and_raises_a_chunks_error(mo
         stops.status[:] = part
         stops.taken[:] = len(seen)
 
-    in_parallel(step, rows, out)
+    in_parallel(step, rows, out, 1.0)
     assert sorted(seen) == [[10, 11], [12, 13], [14, 15, 16]]
     np.testing.assert_array_equal(out.status, rows)
     assert set(out.taken) == {1, 2, 3}
@@ -275,7 +272,7 @@ def test_in_parallel_steps_every_run_once_in_chunks_and_raises_a_chunks_error(mo
             raise ValueError("chunk 14")
 
     with pytest.raises(ValueError, match="chunk 14"):
-        in_parallel(fails, rows, out)
+        in_parallel(fails, rows, out, 1.0)
 
 
 def test_only_the_pairs_with_a_compiled_rollout_get_one():

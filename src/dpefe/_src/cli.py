@@ -125,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bench.add_argument("--quick", action="store_true", help="fewer steps and repeats (about a minute)")
     bench.add_argument("sections", nargs="*", metavar="SECTION", help="stepping, rollouts, memory, episodes, replan, "
-                       "dense, horizon, states, peers, si-dpefe (default: all)")  # fmt: skip
+                       "dense, horizon, states, peers, si-dpefe, threads (default: all)")  # fmt: skip
     bench.set_defaults(handler=_bench)
     return parser
 

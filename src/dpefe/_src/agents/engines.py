@@ -28,8 +28,13 @@ from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..planning.dp import TablePlanner, _DensePlanner
 from ..planning.inputs import shared_likelihood
 from ..tables import ColumnTable
+from ..threads import threads_for
 
 __all__ = ["Engine", "SparseEngine", "DenseEngine", "make_engine"]
+
+#: One thread's seconds for a run's perception step, and for one action's expected free energy at ``T = 1`` (a few
+#: states in the belief; ``dpefe bench threads``), from which :func:`dpefe._src.threads.call_threads` decides.
+OBSERVE_SECONDS, EFE_SECONDS = 1.5e-6, 1e-6
 
 
 class Engine(Choice):
@@ -128,8 +133,6 @@ class SparseEngine:
         The rows are stepped in parallel chunks; a chunk stops at a run whose count update needs more slots per
         column than the table has, and those runs are stepped again once the table has grown.
         """
-        from numba import get_num_threads
-
         from ..kernels import beliefs
 
         learn = learn and self.counts is not None
@@ -137,13 +140,13 @@ class SparseEngine:
         change = np.zeros(rows.size)
         todo = np.arange(rows.size)
         while todo.size:
-            chunks = max(1, min(todo.size, get_num_threads()))
-            stop = np.full(chunks, -1, dtype=np.int64)
-            need = np.zeros(chunks, dtype=np.int64)
-            beliefs.observe(
-                (rows, actions, obs), todo, self.belief, self.model.arrays, counts.arrays, self.likelihood,
-                (learn, self.lr, self.tol), (change, stop, need),
-            )  # fmt: skip
+            with threads_for(todo.size, todo.size * OBSERVE_SECONDS) as chunks:
+                stop = np.full(chunks, -1, dtype=np.int64)
+                need = np.zeros(chunks, dtype=np.int64)
+                beliefs.observe(
+                    (rows, actions, obs), todo, self.belief, self.model.arrays, counts.arrays, self.likelihood,
+                    (learn, self.lr, self.tol), (change, stop, need),
+                )  # fmt: skip
             stopped = stop >= 0
             if not stopped.any():
                 break
@@ -167,14 +170,13 @@ class SparseEngine:
         """``G [k, U]``: risk plus ambiguity of each action's predicted belief, minus ``novelty`` times the novelty
         of a learned ``B``; ``log_c [N, O]`` (every run), or with ``log_of_c`` the positive values whose logarithms
         are the log-preferences."""
-        from numba import get_num_threads
-
         from ..kernels import beliefs
 
         out = np.empty((rows.size, self.model.cols[1]))
         lc = np.ascontiguousarray(log_c, dtype=float)
         terms = EFETerms(bool(ambiguity), float(novelty) if self.counts is not None else 0.0, bool(log_of_c))
-        beliefs.one_step_efe(rows, self.belief, self.model.arrays, self.likelihood, lc, terms, get_num_threads(), out)
+        with threads_for(rows.size, rows.size * self.model.cols[1] * EFE_SECONDS) as threads:
+            beliefs.one_step_efe(rows, self.belief, self.model.arrays, self.likelihood, lc, terms, threads, out)
         return out
 
     def plan_efe(self, rows: np.ndarray, G: np.ndarray, steps: np.ndarray) -> np.ndarray:

@@ -47,10 +47,15 @@ def _sparse(agent) -> bool:
 class GridRollout:
     """What every rollout on a grid world's copies shares: the copies' arrays, the tally, the calls' exits."""
 
+    #: One thread's seconds for a step of one run (``dpefe bench threads``), from which the runs are split into
+    #: chunks (:func:`dpefe._src.threads.in_parallel`).
+    step_seconds = 1e-6
+
     def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
         self.env, self.agent, self.copies = env, agent, env.copies
         self.tally, self.heartbeat, self.actions = tally, heartbeat, actions
         self.rewards = np.zeros(agent.num_runs)
+        self.steps_per_call = float(STEPS_PER_CALL)  # steps a run took in the last call (runs stop at plans, ends)
         copies = self.copies
         task = copies.task
         exp_goal, exp_penalty = np.exp(np.array([task.goal_reward, task.step_penalty], dtype=float))
@@ -70,8 +75,10 @@ class GridRollout:
         tally = Tally(self.tally.steps, self.tally.score, self.actions, self.rewards)
         out = Stops(*(np.zeros(active.size, dtype=np.int64) for _ in range(3)))
         budget, state = max(16, STEPS_PER_CALL // active.size), self.agent.compiled_state()
-        in_parallel(lambda rows, stops: self._call(rows, budget, state, world, tally, stops), active, out)
+        work = active.size * min(budget, self.steps_per_call) * self.step_seconds
+        in_parallel(lambda rows, stops: self._call(rows, budget, state, world, tally, stops), active, out, work)
         status, taken = out.status, out.taken
+        self.steps_per_call = max(1.0, float(taken.mean()))  # the next call's work, as this one's
         self._replan(active[status == rollout.PLAN])
         self.agent.random.refill(active[status == rollout.AGENT_STREAM])
         copies.streams.refill(active[status == rollout.ENV_STREAM])
@@ -96,6 +103,8 @@ class GridRollout:
 class AIFGridRollout(GridRollout):
     """AIF (T = 1) on a grid world's copies (:func:`dpefe._src.kernels.rollout.advance_aif_grid`)."""
 
+    step_seconds = 3e-6
+
     def _call(self, rows, budget, state, world, tally, out) -> None:
         from ..kernels.rollout import advance_aif_grid
 
@@ -105,6 +114,10 @@ class AIFGridRollout(GridRollout):
 class TabularGridRollout(GridRollout):
     """Q-learning, Dyna-Q or the random agent on a grid world's copies
     (:func:`dpefe._src.kernels.rollout.advance_tabular_grid`)."""
+
+    def __init__(self, env, agent, *, tally, heartbeat, actions: np.ndarray) -> None:
+        super().__init__(env, agent, tally=tally, heartbeat=heartbeat, actions=actions)
+        self.step_seconds = 1e-7 + 3e-8 * agent.compiled_state().rule.replays  # Dyna-Q's replays
 
     def _call(self, rows, budget, state, world, tally, out) -> None:
         from ..kernels.rollout import advance_tabular_grid

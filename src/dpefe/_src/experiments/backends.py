@@ -166,6 +166,9 @@ def _init_worker(queue, parent: int) -> None:  # a multiprocessing queue
     threading.Thread(target=_exit_with_parent, args=(parent,), name="dpefe-parent-watch", daemon=True).start()
     import numba
 
+    from ..threads import set_threads
+
+    set_threads(1)  # the pool's processes use the cores
     numba.set_num_threads(1)
 
 
@@ -289,6 +292,9 @@ def _stop_workers(pool) -> None:  # a ProcessPoolExecutor
 def _ray_work(batch: Batch, queue) -> list[RunResult]:  # a ray.util.queue.Queue
     import numba
 
+    from ..threads import set_threads
+
+    set_threads(1)  # the pool's processes use the cores
     numba.set_num_threads(1)
     return run_batch_of(batch, _queue_progress(queue))
 

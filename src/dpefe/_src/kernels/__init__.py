@@ -8,3 +8,10 @@ Z-learning, plan restarts) have no second version: the agents' batch methods and
 (``rollout``) both call them. Arrays cross into the kernels as the named records of ``records``. Kernels are
 compiled on first use and cached on disk.
 """
+
+import os
+
+#: numba's OpenMP threads sleep between parallel calls rather than spin (unless the user chose): spinning, they took
+#: the cores a busy machine's other work and the calling thread needed, and made two threads 100 times slower than
+#: one on small calls (``dpefe bench threads``; docs/performance.md). Read when numba first starts its threads.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")

@@ -38,6 +38,7 @@ from ..errors import ConfigError, IntractableError, ModelError
 from ..kernels.records import EFETerms
 from ..model import Dirichlet, GenerativeModel
 from ..tables import ColumnTable
+from ..threads import threads_for
 from .inputs import (
     SharedLikelihood,
     column_totals,
@@ -64,6 +65,9 @@ SPARSE_SHARE = 0.2
 SPARSE_MIN_STATES = 64
 #: Dense plans are made this many bytes of ``B`` at a time.
 _CHUNK_BYTES = 2**26
+#: One thread's seconds per column ``(s, u)`` of a sparse plan: its immediate term, and each step of the recursion
+#: (a few slots a column; ``dpefe bench threads``), from which :func:`dpefe._src.threads.call_threads` decides.
+IMMEDIATE_SECONDS, STEP_SECONDS = 1e-7, 6e-9
 
 
 def dp_efe(
@@ -289,8 +293,10 @@ class TablePlanner:
         eta = float(novelty) if self.dirichlet else 0.0
         distinct = np.unique(table_rows).size == table_rows.size  # each plan rewrites its row's memo
         memo = self._memo.arrays(t, table_rows, lc.shape[1]) if self._memo is not None and distinct else _NO_MEMO
-        immediate_efe(arrays, table_rows, lc, lik, EFETerms(bool(ambiguity), eta, False), memo, immediate)
-        backward_induction(arrays, table_rows, immediate, int(T), float(gamma), G, np.asarray(rows, dtype=np.int64))
+        S, U = t.cols
+        with threads_for(rows.size, rows.size * S * U * (IMMEDIATE_SECONDS + T * STEP_SECONDS)):
+            immediate_efe(arrays, table_rows, lc, lik, EFETerms(bool(ambiguity), eta, False), memo, immediate)
+            backward_induction(arrays, table_rows, immediate, int(T), float(gamma), G, np.asarray(rows, np.int64))
 
 
 class _TermMemo:
