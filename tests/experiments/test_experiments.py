@@ -215,3 +215,14 @@ def test_a_request_is_resolved_into_experiments_with_its_fields_and_settings_app
         requested_experiments("paper/stoch-21x21", task={"stochastic": True}, fields={})
     with pytest.raises(ConfigError, match="experiment: 'paper/none' is neither"):
         requested_experiments("paper/none", task={}, fields={})
+
+
+def test_an_agent_with_a_revision_stores_it_and_the_others_the_behaviour_alone(tmp_path):
+    from dpefe._src.version import REVISIONS, behaviour
+
+    store = ResultsStore(tmp_path)
+    exp = Experiment(agents=("q-learning", "si"), seeds=1, episodes=1, max_steps=30, horizon=1, name="rev")
+    run_experiment(exp, store)
+    stored = {r["agent"]: r["config"]["behaviour"] for r in store.runs("rev")}
+    assert stored == {"q-learning": BEHAVIOUR, "si": f"{BEHAVIOUR}.{REVISIONS['si']}"}
+    assert behaviour("dpefe") == BEHAVIOUR

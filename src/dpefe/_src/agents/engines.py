@@ -27,6 +27,7 @@ from ..maths import dirichlet_mean, entropy
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..planning.dp import TablePlanner, _DensePlanner
 from ..planning.inputs import shared_likelihood
+from ..planning.transitions import TransitionStep
 from ..tables import ColumnTable
 from ..threads import threads_for
 
@@ -95,6 +96,8 @@ class SparseEngine:
         else:
             self.model = self.counts if refresh_each_step else self.counts.copy()
         self.refresh_each_step = refresh_each_step
+        self._steps: dict[int, TransitionStep] = {}  # a known model's, by table row
+        self._A: np.ndarray | None = None  # the dense likelihood, once made
         self.qs = np.zeros((runs, S))
         self.supp = np.zeros((runs, S), dtype=np.int32)
         self.nsupp = np.zeros(runs, dtype=np.int32)
@@ -187,9 +190,25 @@ class SparseEngine:
         return out
 
     def dense_model(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """``(A [O, S], B [S, S, U])`` of run ``n`` as dense arrays (for the forward planners)."""
+        """``(A [O, S], B [S, S, U])`` of run ``n`` as dense arrays (for the forward planners' novelty)."""
         t = self.model.select(np.array([0 if self.model.runs == 1 else n]))
         return self.A, t.mean()[0]
+
+    def likelihood_mean(self, n: int) -> np.ndarray:
+        """``A [O, S]`` of every run (known and shared), made once."""
+        if self._A is None:
+            self._A = self.A
+        return self._A
+
+    def transition_step(self, n: int) -> TransitionStep:
+        """Run ``n``'s transitions as the forward planners apply them, read from its table (a known table's made
+        once)."""
+        r = 0 if self.model.runs == 1 else int(n)
+        if self.counts is not None:
+            return TransitionStep.table(self.model, r)
+        if r not in self._steps:
+            self._steps[r] = TransitionStep.table(self.model, r)
+        return self._steps[r]
 
     def dense_totals(self, n: int) -> tuple[None, np.ndarray | None]:
         """The column totals of run ``n``'s counts, ``(a_total, b_total [S, U])``, None for a known part (for the
@@ -253,6 +272,7 @@ class DenseEngine:
         # The column totals of the counts the means were last refreshed from (their novelty): [N, S], [N, S, U].
         self.a_total = None if self.a is None else _column_totals(self.a, -2)
         self.b_total = None if self.b is None else _column_totals(self.b, -3)
+        self._steps: dict[int, TransitionStep] = {}  # a known B's, by run (0: shared)
         self.qs = np.zeros((runs, S))
         B_runs = self.B if self.B.ndim == 4 else np.broadcast_to(self.B, (runs, *self.B.shape))
         A = None if isinstance(model.A, FullyObserved) else self.A
@@ -377,6 +397,20 @@ class DenseEngine:
         A = self.A[n] if self.A.ndim == 3 else self.A
         B = self.B[n] if self.B.ndim == 4 else self.B
         return A, B
+
+    def likelihood_mean(self, n: int) -> np.ndarray:
+        """``A [O, S]`` of run ``n`` (the engine's array)."""
+        return self.A[n] if self.A.ndim == 3 else self.A
+
+    def transition_step(self, n: int) -> TransitionStep:
+        """Run ``n``'s transitions as the forward planners apply them (sparse when ``B`` is; a known ``B``'s made
+        once)."""
+        r = int(n) if self.B.ndim == 4 else 0
+        if self.b is not None:
+            return TransitionStep.dense(self.B[n] if self.B.ndim == 4 else self.B)
+        if r not in self._steps:
+            self._steps[r] = TransitionStep.dense(self.B[r] if self.B.ndim == 4 else self.B)
+        return self._steps[r]
 
     def dense_totals(self, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The column totals of run ``n``'s counts, ``(a_total [S], b_total [S, U])``, None for a known part."""

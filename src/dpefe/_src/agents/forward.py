@@ -8,8 +8,10 @@
 
 Both share perception, learning and preferences with every active-inference agent
 (:class:`~dpefe._src.agents.active_inference.ActiveInferenceAgent`); their cost per step is the planner's, which is
-why the paper replaces them with DPEFE. They plan run by run, on each run's model as dense arrays, and run on the
-dense engine unless told otherwise.
+why the paper replaces them with DPEFE. They plan run by run, on each run's model as its engine holds it
+(:class:`~dpefe._src.planning.transitions.TransitionStep`): on the sparse engine, the automatic choice when the
+likelihood is known, a prediction costs the entries the model holds (a flat background and sparse slots for a
+learned ``B``), and a known model is read once, not at every decision.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from ..model import FullyObserved, GenerativeModel
 from ..planning.classical import check_enumeration_fits, enumerate_policies, first_action_marginal, policy_posterior
 from ..planning.sophisticated import SearchSettings, search
 from ..seeds import SeedLike
-from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Engine
+from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig
 
 __all__ = ["CAIFAgent", "CAIFConfig", "SIAgent", "SIConfig", "SearchOptions", "run_models"]
 
@@ -111,21 +113,26 @@ class SIConfig(SearchOptions, _ForwardConfig):
 
 def run_models(agent: ActiveInferenceAgent, rows: np.ndarray):
     """For each of ``rows`` (position ``i``, run ``n``), that run's model as the forward planners read it: yields
-    ``(i, n, A, B, novelty)`` with dense means ``A [O, S]`` (None for ``A = I``) and ``B [S, S, U]``, and the
-    :class:`~dpefe._src.efe.PredictionNovelty` of the agent's ``novelty`` weight (None without)."""
+    ``(i, n, A, step, novelty)`` with the dense mean ``A [O, S]`` (None for ``A = I``), the transitions as the
+    engine holds them (:meth:`~dpefe._src.agents.engines.SparseEngine.transition_step`: sparse for a sparse model,
+    made once for a known one) and the :class:`~dpefe._src.efe.PredictionNovelty` of the agent's ``novelty``
+    weight (None without; it reads the dense means)."""
     identity = isinstance(agent.prior.A, FullyObserved)
+    engine = agent.engine
     for i, n in enumerate(rows):
-        A, B = agent.engine.dense_model(int(n))
-        a_total, b_total = agent.engine.dense_totals(int(n))
-        novelty = PredictionNovelty.of(agent.config.novelty, A, a_total, B, b_total)
-        yield i, n, (None if identity else A), B, novelty
+        a_total, b_total = engine.dense_totals(int(n))
+        novelty = None
+        if agent.config.novelty and (a_total is not None or b_total is not None):
+            A, B = engine.dense_model(int(n))
+            novelty = PredictionNovelty.of(agent.config.novelty, A, a_total, B, b_total)
+        A = None if identity else engine.likelihood_mean(int(n))
+        yield i, n, A, engine.transition_step(int(n)), novelty
 
 
 class _ForwardPlanner(ActiveInferenceAgent):
-    """Plans, for each run, from that run's belief with that run's model, as dense arrays (:func:`run_models`):
-    the dense engine holds them as they are, so it is the automatic choice."""
-
-    auto_engine = Engine.DENSE
+    """Plans, for each run, from that run's belief with that run's model as its engine holds it
+    (:func:`run_models`): on the sparse engine (the automatic choice when the model allows it, as for DPEFE) each
+    prediction costs the entries the model holds, not ``S * S``."""
 
 
 class CAIFAgent(_ForwardPlanner):

@@ -322,14 +322,14 @@ class Experiment:
 
     def unit_config(self, unit: Unit) -> dict[str, Any]:
         """A unit's resolved settings, as stored with each of its runs."""
-        from ..version import BEHAVIOUR
+        from ..version import behaviour
 
         return {
             "agent": unit.agent,
             "preset": self.preset.value,
             "options": json.loads(json.dumps(dict(unit.options))),
             "goal": "told" if self.told(unit.agent) else "discovered",
-            "behaviour": BEHAVIOUR,
+            "behaviour": behaviour(unit.agent),
         }
 
 

@@ -30,6 +30,7 @@ from ..maths import entropy, softmax
 from ..model import FullyObserved, GenerativeModel
 from .inputs import column_totals, learns, model_and_args, novelty_scale, preferences
 from .memory import format_bytes, resolve_memory_limit
+from .transitions import TransitionStep
 
 __all__ = [
     "PolicyEFE",
@@ -40,7 +41,6 @@ __all__ = [
     "check_enumeration_fits",
     "dense_model",
     "prediction_novelty",
-    "forward_step",
     "check_belief",
 ]
 
@@ -111,14 +111,6 @@ def prediction_novelty(
     and the weight ``novelty`` (checked); None when it is 0."""
     eta = novelty_scale(novelty, learned=learns(model), owner=planner)
     return PredictionNovelty.of(eta, A, column_totals(model.A), B, column_totals(model.B))
-
-
-def forward_step(B: np.ndarray) -> np.ndarray:
-    """``B [S, S, U]`` as ``step [S, U * S]``, ``step[s, u * S + s'] = B[s', s, u]``: one product
-    ``beliefs [M, S] @ step`` moves every belief through every action, row ``m * U + u`` of the result (reshaped
-    to ``[M * U, S]``) for belief ``m`` and action ``u``."""
-    S, U = B.shape[1], B.shape[2]
-    return np.ascontiguousarray(B.transpose(1, 2, 0).reshape(S, U * S))
 
 
 def check_belief(qs: object, num_states: int) -> np.ndarray:
@@ -196,17 +188,18 @@ def enumerate_policies(
     ambiguity: bool,
     novelty: PredictionNovelty | None = None,
 ) -> PolicyEFE:
-    """:func:`caif_efe` on checked arrays: ``A [O, S]`` (None for ``A = I``), ``B [S, S, U]``, ``log_c [O]``;
-    ``novelty`` from :func:`prediction_novelty` (None: none)."""
-    S, U = B.shape[1], B.shape[2]
-    # One matmul moves every prefix belief through every action; the row of the result for prefix p and action u
+    """:func:`caif_efe` on checked arrays: ``A [O, S]`` (None for ``A = I``), ``B [S, S, U]`` or its
+    :class:`~dpefe._src.planning.transitions.TransitionStep`, ``log_c [O]``; ``novelty`` from
+    :func:`prediction_novelty` (None: none)."""
+    # One product moves every prefix belief through every action; the row of the result for prefix p and action u
     # is p * U + u (lexicographic order, first action most significant).
-    step = forward_step(B)
+    step = B if isinstance(B, TransitionStep) else TransitionStep.dense(B)
+    U = step.num_actions
     h_a = None if not ambiguity or A is None else entropy(A, axis=0)
     beliefs = qs[None, :]  # [U**t, S]
     G = np.zeros(1)
     for _ in range(T):
-        prefixes, beliefs = beliefs, (beliefs @ step).reshape(-1, S)
+        prefixes, beliefs = beliefs, step.advance(beliefs)
         g = state_efe(beliefs, A, log_c, h_A=h_a)  # risk + ambiguity of Q(s_t | pi)
         if novelty is not None:
             g = g - novelty(prefixes, beliefs)

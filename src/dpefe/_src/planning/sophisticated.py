@@ -38,9 +38,10 @@ from .. import checks
 from ..efe import PredictionNovelty, risk
 from ..errors import IntractableError
 from ..maths import LOG_FLOOR, entropy, log_stable, softmax
-from .classical import check_belief, dense_model, forward_step, prediction_novelty
+from .classical import check_belief, dense_model, prediction_novelty
 from .inputs import model_and_args, preferences
 from .memory import format_bytes, resolve_memory_limit
+from .transitions import TransitionStep
 
 __all__ = ["si_efe", "si_search", "SearchTree", "SearchSettings", "search"]
 
@@ -156,21 +157,39 @@ si_efe.__signature__ = inspect.signature(si_search).replace(return_annotation=np
 
 
 class _Forward(NamedTuple):
-    """One model as the search reads it: ``step [S, U * S]`` (:func:`~dpefe._src.planning.classical.forward_step`),
-    ``A`` (None for ``A = I``) with its logarithm and column entropies (None without ambiguity), and the novelty
-    (None without)."""
+    """One model as the search reads it: the transitions (:class:`~dpefe._src.planning.transitions.TransitionStep`),
+    ``A`` (None for ``A = I``) with its logarithm (None for ``A = I``) and column entropies (None without
+    ambiguity), and the novelty (None without)."""
 
-    step: np.ndarray
+    step: TransitionStep
     A: np.ndarray | None
-    log_A: np.ndarray
+    log_A: np.ndarray | None
     h_A: np.ndarray | None
     novelty: PredictionNovelty | None
 
     @classmethod
-    def of(cls, A: np.ndarray | None, B: np.ndarray, ambiguity: bool, novelty: PredictionNovelty | None) -> _Forward:
-        A_ = np.eye(B.shape[1]) if A is None else A
-        h = entropy(A_, axis=0) if ambiguity and A is not None else None
-        return cls(forward_step(B), A, log_stable(A_), h, novelty)
+    def of(
+        cls, A: np.ndarray | None, B: np.ndarray | TransitionStep, ambiguity: bool, novelty: PredictionNovelty | None
+    ) -> _Forward:
+        step = B if isinstance(B, TransitionStep) else TransitionStep.dense(B)
+        if A is None:
+            return cls(step, None, None, None, novelty)
+        return cls(step, A, log_stable(A), entropy(A, axis=0) if ambiguity else None, novelty)
+
+    def posterior(self, q_next: np.ndarray, o: np.ndarray) -> np.ndarray:
+        """``softmax(log q' + log A[o, :])`` of each row of ``q_next [N, S]`` and its observation ``o [N]``."""
+        x = log_stable(q_next)
+        if self.log_A is not None:
+            return softmax(x + self.log_A[o], axis=1)
+        rows = np.arange(o.size)
+        at_o = x[rows, o]
+        x += _LOG_ZERO  # log A[o, s] of A = I: floored 0 off the observed state, log 1 = 0 on it
+        x[rows, o] = at_o
+        return softmax(x, axis=1)
+
+
+#: ``log_stable(0)``, as numpy computes it.
+_LOG_ZERO = float(log_stable(np.zeros(1))[0])
 
 
 class _Level(NamedTuple):
@@ -192,15 +211,16 @@ def search(
     novelty: PredictionNovelty | None = None,
     tail: np.ndarray | None = None,
 ) -> SearchTree:
-    """:func:`si_search` on checked arrays: expand each depth, prune its actions and observations, then the
-    backward pass. ``novelty`` from :func:`~dpefe._src.planning.classical.prediction_novelty`.
+    """:func:`si_search` on checked arrays (``B [S, S, U]`` or its
+    :class:`~dpefe._src.planning.transitions.TransitionStep`): expand each depth, prune its actions and
+    observations, then the backward pass. ``novelty`` from :func:`~dpefe._src.planning.classical.prediction_novelty`.
 
     With ``tail [U, S]``, the ``T`` searched decisions are followed by leaves: a node at depth ``T`` has
     ``G[u] = sum_s q[s] tail[u, s]`` (no action pruned), e.g. the DPEFE value of the decisions left
     (:func:`~dpefe._src.planning.si_dpefe.si_dpefe_search`); ``T = 0`` then evaluates the root alone.
     """
     model = _Forward.of(A, B, settings.ambiguity, novelty)
-    S, U = B.shape[1], B.shape[2]
+    S, U = model.step.num_states, model.step.num_actions
     beliefs = qs[None, :]  # the nodes of the current depth, [M, S]
     levels: list[_Level] = []
     links: list[tuple[np.ndarray, np.ndarray]] = []  # per depth >= 1: (parents, weights)
@@ -217,7 +237,7 @@ def search(
         parent, o, weight = _prune_observations(qo, keep, settings)
         expanded.append(int(np.count_nonzero(keep)))
         _check_level(parent.size, held, S, qo.shape[1], U, T, depth, settings, "horizon" if tail is None else "depth")
-        beliefs = softmax(log_stable(q_next[parent]) + model.log_A[o], axis=1)  # posterior(q', o)
+        beliefs = model.posterior(q_next[parent], o)
         links.append((parent, weight))
         held += parent.nbytes + weight.nbytes
     if tail is not None:
@@ -230,8 +250,8 @@ def search(
 def _expand(beliefs: np.ndarray, model: _Forward, log_c: np.ndarray):
     """Every action from every node: predicted beliefs ``[M * U, S]`` (row ``node * U + u``), outcomes
     ``[M * U, O]`` and the one-step EFE ``[M, U]`` (risk plus ambiguity, minus the novelty)."""
-    M, S = beliefs.shape
-    q_next = (beliefs @ model.step).reshape(-1, S)
+    M = beliefs.shape[0]
+    q_next = model.step.advance(beliefs)
     qo = q_next if model.A is None else q_next @ model.A.T
     immediate = risk(qo, log_c)
     if model.h_A is not None:
