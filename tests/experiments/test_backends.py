@@ -117,3 +117,20 @@ def test_a_killed_run_resumes_with_nothing_lost_partial_or_duplicated(tmp_path):
         assert partial == [] and orphans == 0
     subprocess.run(_command(killed), check=True, capture_output=True, timeout=600)
     assert _rows(killed / "results.sqlite") == expected  # complete, and no duplicates (the key is unique)
+
+
+def test_the_schedule_starts_the_costliest_unit_and_then_takes_each_units_batches_in_turn():
+    from dpefe._src.experiments.backends import Backend
+    from dpefe._src.experiments.orchestration import plan_batches, schedule
+
+    small = Experiment(env="maze-11x11", agents=("random",), seeds=40, episodes=2, name="small")
+    large = Experiment(env="maze-31x31", agents=("dpefe", "q-learning"), seeds=40, episodes=2, name="large")
+    batches = []
+    for exp in (small, large):
+        batches += plan_batches(exp, [(u, list(range(40))) for u in exp.units()], Backend.PROCESS, 2)
+    order = [(b.experiment.label, b.unit.label, b.seeds[0]) for b in schedule(batches)]
+    assert order == [
+        ("large", "dpefe", 0), ("large", "q-learning", 0), ("small", "random", 0),
+        ("large", "dpefe", 20), ("large", "q-learning", 20), ("small", "random", 20),
+    ]  # fmt: skip
+    assert sorted(map(id, schedule(batches))) == sorted(map(id, batches))  # every batch once

@@ -77,6 +77,17 @@ def _cost(batch: Batch) -> float:
     return task.num_states * task.max_steps * batch.experiment.episodes
 
 
+def schedule(batches: list[Batch]) -> list[Batch]:
+    """The order batches start in: the units by cost, the costliest first, and their batches in turn (each unit's
+    first batch, then each unit's second, ...), so that every agent's rows arrive from the first round on rather
+    than a cheap baseline's after every costly unit's."""
+    queues: dict[tuple[int, str], list[Batch]] = {}
+    for b in sorted(batches, key=_cost, reverse=True):  # stable: a unit's batches keep their seed order
+        queues.setdefault((id(b.experiment), b.unit.label), []).append(b)
+    rounds = max((len(q) for q in queues.values()), default=0)
+    return [q[i] for i in range(rounds) for q in queues.values() if i < len(q)]
+
+
 def run_experiment(experiment: Experiment, store: ResultsStore, **options) -> Outcome:
     """Run every (unit, seed) of ``experiment`` not yet finished in ``store``; see :func:`run_experiments`."""
     return run_experiments([experiment], store, **options)[0]
@@ -93,7 +104,8 @@ def run_experiments(
     on_plan: Callable[[Experiment, Outcome, int], None] | None = None,
 ) -> list[Outcome]:
     """Run every (unit, seed) of ``experiments`` not yet finished in ``store``, all batches on one backend
-    (the costliest first), each run written to the store as its batch returns.
+    (:func:`schedule`: the costliest units first, their batches in turn), each run written to the store as its
+    batch returns.
 
     Args:
         backend: ``"serial"``, ``"process"`` or ``"ray"`` (see :mod:`dpefe._src.experiments.backends`).
@@ -119,7 +131,7 @@ def run_experiments(
         if on_plan is not None:
             on_plan(experiment, outcome, sum(len(s) for _, s in todo))
         batches += plan_batches(experiment, todo, backend, workers or default_workers())
-    batches.sort(key=_cost, reverse=True)
+    batches = schedule(batches)
     writer = _Writer(store, {id(e): o for e, o in zip(experiments, outcomes, strict=True)})
     try:
         for b in batches:

@@ -23,9 +23,10 @@ from ..tables import ColumnTable
 
 __all__ = ["TransitionStep", "DENSE_SHARE"]
 
-#: A dense ``B`` whose columns hold at most this share of nonzero entries is applied as a sparse matrix (from
-#: about this share the dense product is as fast; ``dpefe bench si-dpefe``).
-DENSE_SHARE = 0.1
+#: A dense ``B`` with at most this share of nonzero entries is applied as a sparse matrix. Measured on 500 states
+#: and 6 actions (2 cores): the sparse product of 100 beliefs took 0.15x the dense one at a share of 0.01, 0.4x at
+#: 0.2 and 1.07x at 0.4 (of 1 and 10 beliefs, at most 0.17x).
+DENSE_SHARE = 0.25
 
 
 class TransitionStep(NamedTuple):
