@@ -6,7 +6,9 @@ products, DPEFE against classical and sophisticated inference at equal horizons,
 
 from __future__ import annotations
 
+import time
 import tracemalloc
+from collections.abc import Callable
 
 import numba
 import numpy as np
@@ -200,20 +202,51 @@ def _ms(m) -> str:
 
 
 def dense_against_bare_loop(quick: bool) -> list[str]:
+    """dp_efe on dense arrays against :func:`bare_dense_loop`, numba and BLAS on one thread each (threadpoolctl),
+    the two taken in turn: a dense random ``B`` and the learned-shape one (whose structure dp_efe can find)."""
+    from threadpoolctl import threadpool_limits
+
+    import dpefe
+
     task = paper_task("maze-31x31")
-    B, S, T = learned_shape(task), task.num_states, 80
+    S, T = task.num_states, 80
     C = goal_preference(S, task.goal)
-    repeats = 3 if quick else 7
-    ours = seconds(lambda: dp_efe(np.eye(S), B, C, T, exploit_structure=False), repeats)
-    bare = seconds(lambda: bare_dense_loop(B, log_stable(C), T), repeats)
-    structured = seconds(lambda: dp_efe(np.eye(S), B, C, T), repeats)
-    rows = [
-        ["bare numpy loop of the same products", _ms(bare), "1.00x"],
-        ["dp_efe, dense (exploit_structure=False)", _ms(ours), ratio(ours.median, bare.median)],
-        ["dp_efe, default (structure found)", _ms(structured), ratio(structured.median, bare.median)],
-    ]
-    title = f"dp_efe on dense arrays ({S} states, learned-shape B, A = I, T = {T}) against a bare numpy loop; ms"
-    return [table(title, ["plan", "ms", "vs bare loop"], rows)]
+    rng = np.random.default_rng(0)
+    random_B = rng.random((S, S, task.num_actions))
+    random_B /= random_B.sum(axis=0, keepdims=True)
+    repeats = 5 if quick else 15
+    rows = []
+    dpefe.set_threads(1)
+    try:
+        with threadpool_limits(1, user_api="blas"):
+            for name, B in (("dense random B", random_B), ("learned-shape B", learned_shape(task))):
+                plans = {
+                    "bare numpy loop of the same products": lambda B=B: bare_dense_loop(B, log_stable(C), T),
+                    "dp_efe, dense (exploit_structure=False)": lambda B=B: dp_efe(
+                        np.eye(S), B, C, T, exploit_structure=False
+                    ),
+                    "dp_efe, default (structure found)": lambda B=B: dp_efe(np.eye(S), B, C, T),
+                }
+                times = alternated(plans, repeats)
+                bare = times["bare numpy loop of the same products"]
+                rows += [[name, plan, _ms(m), ratio(m.median, bare.median)] for plan, m in times.items()]
+    finally:
+        dpefe.set_threads(None)
+    title = f"dp_efe on dense arrays ({S} states, A = I, T = {T}), one thread for numba and BLAS; ms"
+    return [table(title, ["B", "plan", "ms", "vs bare loop"], rows)]
+
+
+def alternated(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, Measure]:
+    """Wall seconds of each of ``fns``, the calls taken in turn ``repeats`` times after one untimed round."""
+    for fn in fns.values():
+        fn()
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: Measure(tuple(t)) for name, t in times.items()}
 
 
 def against_horizon(quick: bool) -> list[str]:

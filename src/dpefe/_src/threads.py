@@ -26,7 +26,15 @@ import numpy as np
 
 from .errors import ConfigError
 
-__all__ = ["PARALLEL_WORK", "call_threads", "get_threads", "in_parallel", "set_threads", "threads_for"]
+__all__ = [
+    "PARALLEL_WORK",
+    "call_threads",
+    "get_threads",
+    "in_parallel",
+    "one_thread_per_process",
+    "set_threads",
+    "threads_for",
+]
 
 #: Seconds of one thread's work from which a call runs in parallel. Measured (``dpefe bench threads``) on 2 cores:
 #: below about 1 ms, two threads were slower than one on a busy machine and gained less than 1.3x on a quiet one.
@@ -48,6 +56,17 @@ def set_threads(n: int | None) -> None:
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or not 1 <= n <= config.NUMBA_NUM_THREADS:
         raise ConfigError("threads", f"expected a whole number in 1..{config.NUMBA_NUM_THREADS} or None, got {n!r}")
     _fixed = int(n)
+
+
+def one_thread_per_process() -> None:
+    """A pool worker's threads: one for numba (fixed, whatever the work) and one for BLAS, since the pool's
+    processes already use the cores (threads on top would only compete with the other workers)."""
+    from numba import set_num_threads
+    from threadpoolctl import threadpool_limits
+
+    set_threads(1)
+    set_num_threads(1)
+    threadpool_limits(1, user_api="blas")
 
 
 def get_threads() -> int | None:

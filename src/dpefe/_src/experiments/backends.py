@@ -164,12 +164,9 @@ def _init_worker(queue, parent: int) -> None:  # a multiprocessing queue
     global _worker_queue
     _worker_queue = queue
     threading.Thread(target=_exit_with_parent, args=(parent,), name="dpefe-parent-watch", daemon=True).start()
-    import numba
+    from ..threads import one_thread_per_process
 
-    from ..threads import set_threads
-
-    set_threads(1)  # the pool's processes use the cores
-    numba.set_num_threads(1)
+    one_thread_per_process()
 
 
 def _exit_with_parent(parent: int, every: float = 0.5) -> None:
@@ -290,12 +287,9 @@ def _stop_workers(pool) -> None:  # a ProcessPoolExecutor
 
 
 def _ray_work(batch: Batch, queue) -> list[RunResult]:  # a ray.util.queue.Queue
-    import numba
+    from ..threads import one_thread_per_process
 
-    from ..threads import set_threads
-
-    set_threads(1)  # the pool's processes use the cores
-    numba.set_num_threads(1)
+    one_thread_per_process()
     return run_batch_of(batch, _queue_progress(queue))
 
 
