@@ -33,6 +33,7 @@ __all__ = [
     "in_parallel",
     "one_thread_per_process",
     "set_threads",
+    "small_products",
     "threads_for",
 ]
 
@@ -41,6 +42,7 @@ __all__ = [
 PARALLEL_WORK = 1e-3
 
 _fixed: int | None = None  # set_threads(n)
+_blas = None  # threadpoolctl's controller of this process's BLAS, once made
 _pool: tuple[int, int, ThreadPoolExecutor] | None = None  # (process id, workers, pool)
 
 
@@ -105,6 +107,24 @@ def threads_for(parts: int, seconds: float) -> Iterator[int]:
         yield n
     finally:
         set_num_threads(before)
+
+
+@contextlib.contextmanager
+def small_products() -> Iterator[None]:
+    """BLAS on one thread for numpy code of many small products (the forward planners' searches), unless
+    :func:`set_threads` fixed more: BLAS's own threads made a ``[4, 470] @ [470, 470]`` product 16 ms instead of
+    0.15 ms beside a busy process."""
+    global _blas
+    fixed = get_threads()
+    if fixed is not None and fixed > 1:
+        yield
+        return
+    if _blas is None:
+        from threadpoolctl import ThreadpoolController
+
+        _blas = ThreadpoolController()
+    with _blas.limit(limits=1, user_api="blas"):
+        yield
 
 
 def in_parallel(step: Callable[[np.ndarray, tuple], None], rows: np.ndarray, out: tuple, seconds: float) -> None:

@@ -406,8 +406,8 @@ class DenseEngine:
         """Run ``n``'s transitions as the forward planners apply them (sparse when ``B`` is; a known ``B``'s made
         once)."""
         r = int(n) if self.B.ndim == 4 else 0
-        if self.b is not None:
-            return TransitionStep.dense(self.B[n] if self.B.ndim == 4 else self.B)
+        if self.b is not None:  # a Dirichlet mean: every entry positive
+            return TransitionStep.dense(self.B[n] if self.B.ndim == 4 else self.B, find_sparsity=False)
         if r not in self._steps:
             self._steps[r] = TransitionStep.dense(self.B[r] if self.B.ndim == 4 else self.B)
         return self._steps[r]

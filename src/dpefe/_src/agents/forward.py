@@ -28,6 +28,7 @@ from ..model import FullyObserved, GenerativeModel
 from ..planning.classical import check_enumeration_fits, enumerate_policies, first_action_marginal, policy_posterior
 from ..planning.sophisticated import SearchSettings, search
 from ..seeds import SeedLike
+from ..threads import small_products
 from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig
 
 __all__ = ["CAIFAgent", "CAIFConfig", "SIAgent", "SIConfig", "SearchOptions", "run_models"]
@@ -159,6 +160,10 @@ class CAIFAgent(_ForwardPlanner):
         )
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
+        with small_products():
+            return self._policy_marginals(rows)
+
+    def _policy_marginals(self, rows: np.ndarray) -> np.ndarray:
         cfg = self.config
         p = np.empty((rows.size, self.num_actions))
         for i, n, A, B, novelty in run_models(self, rows):
@@ -193,6 +198,7 @@ class SIAgent(_ForwardPlanner):
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
         efe = np.empty((rows.size, self.num_actions))
         T = self.config.horizon
-        for i, n, A, B, novelty in run_models(self, rows):
-            efe[i] = search(A, B, self.log_C[n], self.qs[n], T, self._settings, novelty=novelty).G_root
+        with small_products():
+            for i, n, A, B, novelty in run_models(self, rows):
+                efe[i] = search(A, B, self.log_C[n], self.qs[n], T, self._settings, novelty=novelty).G_root
         return self._softmax_actions(efe)

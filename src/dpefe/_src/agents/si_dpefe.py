@@ -23,6 +23,7 @@ from ..errors import ConfigError
 from ..model import GenerativeModel
 from ..planning.sophisticated import search
 from ..seeds import SeedLike
+from ..threads import small_products
 from .dpefe import DPEFEAgent, DPEFEConfig
 from .forward import SearchOptions, run_models
 
@@ -78,9 +79,10 @@ class SIDPEFEAgent(DPEFEAgent):
         with the plan's decision ``steps[i] + K`` at the leaves (none when the search reaches the plan's end)."""
         T, depth = self.horizon, self.config.depth
         out = np.empty((rows.size, self.num_actions))
-        for i, n, A, B, novelty in run_models(self, rows):
-            k = int(steps[i])
-            K = min(depth, T - k)
-            tail = self._G[n, k + K] if k + K < T else None
-            out[i] = search(A, B, self.log_C[n], self.qs[n], K, self._settings, novelty=novelty, tail=tail).G_root
+        with small_products():
+            for i, n, A, B, novelty in run_models(self, rows):
+                k = int(steps[i])
+                K = min(depth, T - k)
+                tail = self._G[n, k + K] if k + K < T else None
+                out[i] = search(A, B, self.log_C[n], self.qs[n], K, self._settings, novelty=novelty, tail=tail).G_root
         return out

@@ -104,6 +104,31 @@ def dense_model(model: GenerativeModel, planner: str) -> tuple[np.ndarray | None
     return A, model.dense_B()
 
 
+def planning_model(
+    model: GenerativeModel, novelty: object, planner: str
+) -> tuple[np.ndarray | None, np.ndarray | TransitionStep, PredictionNovelty | None]:
+    """``(A, B, novelty)`` of one unbatched model for the forward planners: ``A`` dense (None for ``A = I``); ``B``
+    as the model holds it when it is a table (sparse slices, a sparse Dirichlet state) and no novelty is asked
+    (:class:`~dpefe._src.planning.transitions.TransitionStep`, no dense copy), else dense; the novelty checked
+    (:func:`prediction_novelty`)."""
+    if model.batch_shape:
+        raise ModelError("model", f"{planner} plans for one model; got batch axes {model.batch_shape}")
+    A = None if isinstance(model.A, FullyObserved) else model.dense_A()
+    table = _table_of(model.B)
+    eta = novelty_scale(novelty, learned=learns(model), owner=planner)
+    if eta == 0 and table is not None and table.runs == 1:
+        return A, TransitionStep.table(table, 0), None
+    B = model.dense_B()
+    return A, B, PredictionNovelty.of(eta, A, column_totals(model.A), B, column_totals(model.B))
+
+
+def _table_of(B: object):
+    """The column table ``B`` is held as (None for a dense ``B``)."""
+    from ..tables import ColumnTable
+
+    return B if isinstance(B, ColumnTable) else getattr(B, "table", None)
+
+
 def prediction_novelty(
     model: GenerativeModel, A: np.ndarray | None, B: np.ndarray, novelty: object, planner: str
 ) -> PredictionNovelty | None:
@@ -163,10 +188,9 @@ def caif_efe(
     """
     model, args = model_and_args(A, (B, C), {"qs": qs, "horizon": horizon}, planner="caif_efe", log_C=log_C)
     T = checks.horizon(args["horizon"])
-    A_, B_ = dense_model(model, "caif_efe")
+    A_, B_, nov = planning_model(model, novelty, "caif_efe")
     qs_ = check_belief(args["qs"], model.num_states)
     log_c = preferences(model, "caif_efe")
-    nov = prediction_novelty(model, A_, B_, novelty, "caif_efe")
     check_enumeration_fits(
         model.num_states,
         model.num_obs,
@@ -193,7 +217,7 @@ def enumerate_policies(
     :func:`prediction_novelty` (None: none)."""
     # One product moves every prefix belief through every action; the row of the result for prefix p and action u
     # is p * U + u (lexicographic order, first action most significant).
-    step = B if isinstance(B, TransitionStep) else TransitionStep.dense(B)
+    step = B if isinstance(B, TransitionStep) else TransitionStep.dense(B, find_sparsity=False)
     U = step.num_actions
     h_a = None if not ambiguity or A is None else entropy(A, axis=0)
     beliefs = qs[None, :]  # [U**t, S]

@@ -38,7 +38,7 @@ from .. import checks
 from ..efe import PredictionNovelty, risk
 from ..errors import IntractableError
 from ..maths import LOG_FLOOR, entropy, log_stable, softmax
-from .classical import check_belief, dense_model, prediction_novelty
+from .classical import check_belief, planning_model
 from .inputs import model_and_args, preferences
 from .memory import format_bytes, resolve_memory_limit
 from .transitions import TransitionStep
@@ -138,12 +138,11 @@ def si_search(
     """
     model, args = model_and_args(A, (B, C), {"qs": qs, "horizon": horizon}, planner="si_efe", log_C=log_C)
     T = checks.horizon(args["horizon"])
-    A_, B_ = dense_model(model, "si_efe")
+    A_, B_, nov = planning_model(model, novelty, "si_efe")
     settings = SearchSettings(
         gamma, ambiguity, prune, action_threshold, observation_threshold, memory_limit, force
     ).checked()
     qs_ = check_belief(args["qs"], model.num_states)
-    nov = prediction_novelty(model, A_, B_, novelty, "si_efe")
     return search(A_, B_, preferences(model, "si_efe"), qs_, T, settings, novelty=nov)
 
 
@@ -171,7 +170,7 @@ class _Forward(NamedTuple):
     def of(
         cls, A: np.ndarray | None, B: np.ndarray | TransitionStep, ambiguity: bool, novelty: PredictionNovelty | None
     ) -> _Forward:
-        step = B if isinstance(B, TransitionStep) else TransitionStep.dense(B)
+        step = B if isinstance(B, TransitionStep) else TransitionStep.dense(B, find_sparsity=False)
         if A is None:
             return cls(step, None, None, None, novelty)
         return cls(step, A, log_stable(A), entropy(A, axis=0) if ambiguity else None, novelty)

@@ -39,11 +39,12 @@ class TransitionStep(NamedTuple):
     residual: np.ndarray | sp.csr_array
 
     @classmethod
-    def dense(cls, B: np.ndarray) -> TransitionStep:
-        """A dense ``B [S, S, U]``: sparse when at most :data:`DENSE_SHARE` of its entries are nonzero."""
+    def dense(cls, B: np.ndarray, *, find_sparsity: bool = True) -> TransitionStep:
+        """A dense ``B [S, S, U]``: with ``find_sparsity``, sparse when at most :data:`DENSE_SHARE` of its entries
+        are nonzero (finding it costs more than one small plan: for a step kept and reused)."""
         S, U = B.shape[1], B.shape[2]
         step = B.transpose(1, 2, 0).reshape(S, U * S)  # step[s, u * S + s'] = B[s', s, u]
-        if np.count_nonzero(B) <= DENSE_SHARE * B.size:
+        if find_sparsity and np.count_nonzero(B) <= DENSE_SHARE * B.size:
             return cls(S, U, None, sp.csr_array(step.T))
         return cls(S, U, None, np.ascontiguousarray(step))
 
