@@ -28,6 +28,7 @@ from ..efe import PredictionNovelty, state_efe
 from ..errors import IntractableError, ModelError
 from ..maths import entropy, softmax
 from ..model import FullyObserved, GenerativeModel
+from ..tables import ColumnTable
 from .inputs import column_totals, learns, model_and_args, novelty_scale, preferences
 from .memory import format_bytes, resolve_memory_limit
 from .transitions import TransitionStep
@@ -98,10 +99,14 @@ def check_enumeration_fits(
 
 def dense_model(model: GenerativeModel, planner: str) -> tuple[np.ndarray | None, np.ndarray]:
     """``(A, B)`` of one unbatched model as dense arrays (``A`` None for ``A = I``), for the forward planners."""
+    return _dense_likelihood(model, planner), model.dense_B()
+
+
+def _dense_likelihood(model: GenerativeModel, planner: str) -> np.ndarray | None:
+    """``A`` of one unbatched model as a dense array (None for ``A = I``)."""
     if model.batch_shape:
         raise ModelError("model", f"{planner} plans for one model; got batch axes {model.batch_shape}")
-    A = None if isinstance(model.A, FullyObserved) else model.dense_A()
-    return A, model.dense_B()
+    return None if isinstance(model.A, FullyObserved) else model.dense_A()
 
 
 def planning_model(
@@ -111,10 +116,7 @@ def planning_model(
     as the model holds it when it is a table (sparse slices, a sparse Dirichlet state) and no novelty is asked
     (:class:`~dpefe._src.planning.transitions.TransitionStep`, no dense copy), else dense; the novelty checked
     (:func:`prediction_novelty`)."""
-    if model.batch_shape:
-        raise ModelError("model", f"{planner} plans for one model; got batch axes {model.batch_shape}")
-    A = None if isinstance(model.A, FullyObserved) else model.dense_A()
-    table = _table_of(model.B)
+    A, table = _dense_likelihood(model, planner), _table_of(model.B)
     eta = novelty_scale(novelty, learned=learns(model), owner=planner)
     if eta == 0 and table is not None and table.runs == 1:
         return A, TransitionStep.table(table, 0), None
@@ -122,10 +124,8 @@ def planning_model(
     return A, B, PredictionNovelty.of(eta, A, column_totals(model.A), B, column_totals(model.B))
 
 
-def _table_of(B: object):
+def _table_of(B: object) -> ColumnTable | None:
     """The column table ``B`` is held as (None for a dense ``B``)."""
-    from ..tables import ColumnTable
-
     return B if isinstance(B, ColumnTable) else getattr(B, "table", None)
 
 
