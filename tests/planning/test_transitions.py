@@ -1,4 +1,4 @@
-"""The forward planners' transitions (TransitionStep): every form (dense, sparse, slices, a table with a flat
+"""The forward planners' transitions (TransitionStep): every form (dense, sparse, a table with a flat
 background) moves beliefs as the dense product does, and SI and CAIF on them give the dense path's numbers."""
 
 from __future__ import annotations
@@ -55,7 +55,6 @@ def test_every_form_moves_beliefs_as_the_loops_do(rng):
     forms = {
         "sparse from dense": (TransitionStep.dense(B), B),
         "dense": (TransitionStep.dense(rng.dirichlet(np.ones(S), size=(S, U)).transpose(2, 0, 1)), None),
-        "slices": (TransitionStep.slices([sp.csr_matrix(B[:, :, u]) for u in range(U)]), B),
         "learned table": (TransitionStep.table(table, 0), dense_mean),
     }
     forms["dense"] = (forms["dense"][0], forms["dense"][0].mean())

@@ -406,10 +406,11 @@ class DenseEngine:
         """Run ``n``'s transitions as the forward planners apply them (sparse when ``B`` is; a known ``B``'s made
         once)."""
         r = int(n) if self.B.ndim == 4 else 0
+        B = self.B[r] if self.B.ndim == 4 else self.B
         if self.b is not None:  # a Dirichlet mean: every entry positive
-            return TransitionStep.dense(self.B[n] if self.B.ndim == 4 else self.B, find_sparsity=False)
+            return TransitionStep.dense(B, find_sparsity=False)
         if r not in self._steps:
-            self._steps[r] = TransitionStep.dense(self.B[r] if self.B.ndim == 4 else self.B)
+            self._steps[r] = TransitionStep.dense(B)
         return self._steps[r]
 
     def dense_totals(self, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -7,9 +7,9 @@
     B[s', s, u] = flat[s, u] + residual[s, u * S + s']
 
 so that ``advance(q) = (q @ flat)`` on every next state ``+ q @ residual``. A dense ``B`` has no flat part and a
-dense residual (one matrix product, as before); a known sparse ``B`` (slices, a table of a known model) a sparse
-residual of its nonzeros; a learned table its flat Dirichlet background and the sparse slots of its counts, so that
-no product costs more than the entries the model really holds.
+dense residual (one matrix product, as before); a known sparse ``B`` (a table of a known model, as sparse slices are
+held) a sparse residual of its nonzeros; a learned table its flat Dirichlet background and the sparse slots of its
+counts, so that no product costs more than the entries the model really holds.
 """
 
 from __future__ import annotations
@@ -49,12 +49,6 @@ class TransitionStep(NamedTuple):
         return cls(S, U, None, np.ascontiguousarray(step))
 
     @classmethod
-    def slices(cls, slices) -> TransitionStep:
-        """``U`` sparse slices ``B[:, :, u]`` ``[S, S]``."""
-        S, U = slices[0].shape[0], len(slices)
-        return cls(S, U, None, sp.vstack([sp.csr_array(b) for b in slices], format="csr"))
-
-    @classmethod
     def table(cls, table: ColumnTable, r: int) -> TransitionStep:
         """Matrix ``r`` of a column table of ``B`` (``cols (S, U)``): its background ``base / total`` as the flat
         part, its slots ``val / total`` as the sparse residual."""
@@ -81,7 +75,7 @@ class TransitionStep(NamedTuple):
         return out.reshape(M * U, S)
 
     def mean(self) -> np.ndarray:
-        """``B [S, S, U]`` as a dense array (for the novelty weights, and tests)."""
+        """``B [S, S, U]`` as a dense array (to inspect or test a step)."""
         S, U = self.num_states, self.num_actions
         step = self.residual if isinstance(self.residual, np.ndarray) else self.residual.T.toarray()
         B = np.ascontiguousarray(step.reshape(S, U, S).transpose(2, 0, 1))
