@@ -7,7 +7,7 @@ import pytest
 
 from dpefe import Experiment
 from dpefe._src.cli import main
-from dpefe._src.experiments.export import EPISODE_COLUMNS, export_csv
+from dpefe._src.experiments.export import EPISODE_COLUMNS, SUMMARY_COLUMNS, export_csv
 from dpefe._src.experiments.orchestration import run_experiments
 from dpefe._src.experiments.report import cost_table, judge_claims, score_table, write_report
 from dpefe._src.experiments.store import ResultsStore
@@ -79,12 +79,38 @@ def test_export_writes_every_episode_and_the_summary(store, tmp_path):
     with open(episodes) as f:
         rows = list(csv.reader(f))
     assert tuple(rows[0]) == EPISODE_COLUMNS and len(rows) - 1 == len(store.episodes())
+    assert {r[3] for r in rows[1:]} == {str(e) for e in range(1, 13)}  # counted from 1, as the summary and report
     with open(summary) as f:
         table = list(csv.DictReader(f))
     assert len(table) == 2 * len(AGENTS) * 12
     first = next(r for r in table if r["experiment"] == "moving" and r["agent"] == "dpefe" and r["episode"] == "1")
     (s,) = [s for s in summarise(store, "moving") if s.agent == "dpefe"]
     assert float(first["mean_score"]) == pytest.approx(s.mean_score[0]) and first["seeds"] == "3"
+
+
+def test_the_export_gives_each_swept_option_a_column_and_one_numbering(tmp_path):
+    sweep = Experiment(
+        name="sweep", env="gym:FrozenLake-v1", agents=("q-learning", "random"), seeds=2, episodes=3,
+        sweep={"q-learning.epsilon": (0.05, 0.5), "q-learning.tie_break": ("first",)},
+    )  # fmt: skip
+    store = ResultsStore(tmp_path / "store")
+    run_experiments([sweep], store)
+    episodes, summary = export_csv(store, tmp_path / "out.csv")
+    with open(episodes) as f:
+        header, *rows = list(csv.reader(f))
+    assert tuple(header) == EPISODE_COLUMNS + ("epsilon", "tie_break")
+    assert [int(r[3]) for r in rows] == [row[3] + 1 for row in store.episodes()]
+    swept = {r[1]: tuple(r[-2:]) for r in rows}
+    assert swept == {"q-learning epsilon=0.05 tie_break=first": ("0.05", "first"),
+                     "q-learning epsilon=0.5 tie_break=first": ("0.5", "first"), "random": ("", "")}  # fmt: skip
+    with open(summary) as f:
+        table = list(csv.DictReader(f))
+    assert list(table[0]) == [*SUMMARY_COLUMNS, "epsilon", "tie_break"]
+    for r in table:  # episode k of the summary is the mean of the episodes numbered k
+        scores = [float(e[5]) for e in rows if e[1] == r["agent"] and e[3] == r["episode"]]
+        assert float(r["mean_score"]) == pytest.approx(np.mean(scores)) and int(r["seeds"]) == len(scores) == 2
+        assert (r["epsilon"], r["tie_break"]) == swept[r["agent"]]
+    assert {r["episode"] for r in table} == {"1", "2", "3"}
 
 
 def test_the_export_and_report_commands(store, tmp_path, capsys):

@@ -56,15 +56,25 @@ _PUBLISHED = ("P", "initial_state_distrib")
 
 class DynamicsTable:
     """A toy-text table ``P`` as arrays: ``B`` as ``U`` sparse slices ``[S, S]`` (terminal states absorbing),
-    ``terminal [S]``, ``goals [S]`` and ``failures [S]`` (bool)."""
+    ``terminal [S]``, ``goals [S]`` and ``failures [S]`` (bool), and ``rewards [S, U]``, the expected reward of a
+    step with ``u`` from ``s`` (0 from a terminal state)."""
 
-    def __init__(self, slices: list[sp.csr_array], terminal: np.ndarray, goals: np.ndarray, failures: np.ndarray):
+    def __init__(
+        self,
+        slices: list[sp.csr_array],
+        terminal: np.ndarray,
+        goals: np.ndarray,
+        failures: np.ndarray,
+        rewards: np.ndarray,
+    ):
         self.slices, self.terminal, self.goals, self.failures = slices, terminal, goals, failures
+        self.rewards = rewards
 
 
 def dynamics_table(P: Mapping, num_states: int, num_actions: int) -> DynamicsTable:
     """Read ``P[s][a] = [(p, s', r, terminated), ...]`` (see the module docstring)."""
     rows, cols, acts, probs, ends = [], [], [], [], []
+    rewards = np.zeros((num_states, num_actions))
     for s in range(num_states):
         for u in range(num_actions):
             try:
@@ -77,8 +87,10 @@ def dynamics_table(P: Mapping, num_states: int, num_actions: int) -> DynamicsTab
                 acts.append(u)
                 probs.append(float(p))
                 ends.append((int(s_next), float(r)) if terminated else None)
+                rewards[s, u] += float(p) * float(r)
     terminal = np.zeros(num_states, dtype=bool)
     terminal[[e[0] for e in ends if e is not None]] = True
+    rewards[terminal] = 0.0
     goals, failures = _goals_and_failures(ends, cols, num_states)
     rows_, cols_, acts_, probs_ = (np.array(x) for x in (rows, cols, acts, probs))
     keep = ~terminal[cols_]
@@ -89,7 +101,7 @@ def dynamics_table(P: Mapping, num_states: int, num_actions: int) -> DynamicsTab
         c = np.concatenate([cols_[here], np.flatnonzero(terminal)])
         p = np.concatenate([probs_[here], np.ones(int(terminal.sum()))])
         slices.append(sp.csr_array((p, (r, c)), shape=(num_states, num_states)))
-    return DynamicsTable(slices, terminal, goals, failures)
+    return DynamicsTable(slices, terminal, goals, failures, rewards)
 
 
 def _goals_and_failures(ends: list, sources: list[int], num_states: int) -> tuple[np.ndarray, np.ndarray]:

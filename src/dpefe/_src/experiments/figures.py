@@ -13,10 +13,10 @@ by the functions only, so that ``import dpefe`` does not load it.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from contextlib import AbstractContextManager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -24,13 +24,15 @@ from ..errors import ConfigError
 from .catalogue import COMPLEXITY
 from .files import replacing
 from .store import ResultsStore
-from .summary import AgentSummary, summarise
+from .stored_task import stored_optimum
+from .summary import LAST_EPISODES, AgentSummary, last_episodes, summarise, swept_values
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
     from ..envs.maze import Maze
+    from ..envs.optimum import Optimum
 
 __all__ = [
     "performance_data",
@@ -40,7 +42,11 @@ __all__ = [
     "learned_c_figure",
     "complexity_figure",
     "maze_figure",
+    "task_data",
     "task_figure",
+    "SweepPoint",
+    "sweep_data",
+    "sweep_figure",
     "draw_all",
     "COLOURS",
     "colours",
@@ -533,40 +539,278 @@ def complexity_figure(store: ResultsStore, experiment: str, out_dir: str | Path)
         return _save(fig, out_dir, "complexity" if experiment == COMPLEXITY else _stem(experiment) + "-complexity")
 
 
-# ---------------------------------------------------------------------------------------------- tasks
+# ---------------------------------------------------------------------------------------------- tasks and sweeps
+
+#: Episodes of the running means of the task figures.
+TASK_WINDOW = 10
+_DASHES = ("-", "--", "-.", ":", (0, (5, 1.5)), (0, (3, 1, 1, 1, 1, 1)))
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
-def _smoothed(x: np.ndarray, window: int) -> np.ndarray:
-    """The running mean of ``x`` over the last ``window`` entries (fewer at the start)."""
-    c = np.cumsum(np.insert(x, 0, 0.0))
-    n = np.arange(1, x.size + 1)
-    lo = np.maximum(n - window, 0)
-    return (c[n] - c[lo]) / (n - lo)
+def _distinct(k: int) -> dict[str, Any]:
+    """Line ``k``'s own dash pattern and hollow marker, so that lines that coincide stay apart in the legend and
+    show both their markers."""
+    return {"linestyle": _DASHES[k % len(_DASHES)], "marker": _MARKERS[k % len(_MARKERS)], "fillstyle": "none"}
+
+
+def _markevery(k: int, count: int, n: int) -> tuple[int, int]:
+    """``markevery`` of line ``k`` of ``count`` over ``n`` points: a marker every ``max(count, n // 8)`` points,
+    each line's shifted so that no two lines mark one point."""
+    every = max(count, n // 8, 1)
+    return (k * every // max(count, 1), every)
+
+
+def _running_mean(x: np.ndarray, window: int) -> np.ndarray:
+    """``[R, E]``: each row's mean over its last ``window`` entries (fewer at the start), NaNs left out."""
+    valid = ~np.isnan(x)
+    total = np.pad(np.cumsum(np.where(valid, x, 0.0), axis=1), ((0, 0), (1, 0)))
+    count = np.pad(np.cumsum(valid, axis=1), ((0, 0), (1, 0)))
+    hi = np.arange(1, x.shape[1] + 1)
+    lo = np.maximum(hi - window, 0)
+    n = count[:, hi] - count[:, lo]
+    return np.where(n > 0, (total[:, hi] - total[:, lo]) / np.maximum(n, 1), np.nan)
+
+
+def _mean_se(per_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean over seeds of ``per_seed [R, E]`` and its standard error (0 where one seed has a value)."""
+    n = np.sum(~np.isnan(per_seed), axis=0)
+    mean = np.nansum(per_seed, axis=0) / np.maximum(n, 1)
+    square = np.nansum((per_seed - mean) ** 2, axis=0)
+    se = np.where(n > 1, np.sqrt(square / np.maximum(n - 1, 1) / np.maximum(n, 1)), 0.0)
+    return np.where(n > 0, mean, np.nan), se
+
+
+def task_data(store: ResultsStore, experiment: str) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """Per agent label of ``experiment``: ``{"success": (mean, se), "return": (mean, se)}``, arrays ``[episodes]``:
+    each seed's running mean over its last :data:`TASK_WINDOW` episodes of its success (``reached_goal``) and
+    its total score, then their mean over seeds and its standard error."""
+    return {
+        s.agent: {
+            "success": _mean_se(_running_mean(s.reached, TASK_WINDOW)),
+            "return": _mean_se(_running_mean(s.score, TASK_WINDOW)),
+        }
+        for s in summarise(store, experiment)
+    }
+
+
+def _optimum_line(ax: Axes, value: float, optimum: Optimum) -> None:
+    """The optimum as a horizontal line on ``ax``, its value printed at the right end."""
+    what = "optimum" if optimum.state_observed else "bound: the optimum if the state were seen"
+    ax.axhline(
+        value,
+        color="black",
+        linewidth=1.0,
+        zorder=1.5,
+        gid="optimum",
+        label=f"{what}\n(value iteration, time-out {optimum.horizon:,} steps)",
+    )
+    ax.annotate(
+        f"{value:.4g}",
+        (1.0, value),
+        xycoords=("axes fraction", "data"),
+        ha="right",
+        va="bottom",
+        fontsize=8,
+        color="0.1",
+    )
+
+
+def _figure_legend(fig: Figure, axes: Iterable[Axes], *, below: bool = False) -> None:
+    """One legend outside the axes, right of them (``below``: under them), with each label of ``axes`` once: the
+    lines with error bars first, the optimum last."""
+    from matplotlib.container import Container
+
+    def rank(handle: Any) -> int:
+        return 0 if isinstance(handle, Container) else 2 if handle.get_gid() == "optimum" else 1
+
+    entries: dict[str, Any] = {}
+    for ax in axes:
+        for handle, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            entries.setdefault(label, handle)
+    entries = dict(sorted(entries.items(), key=lambda entry: rank(entry[1])))
+    if not entries:
+        return
+    if below:
+        columns = max(1, min(len(entries), int(fig.get_figwidth() // 3.2)))
+        fig.legend(entries.values(), entries.keys(), loc="outside lower center", ncols=columns)
+    else:
+        fig.legend(entries.values(), entries.keys(), loc="outside right upper")
+
+
+def _draw_tasks(store: ResultsStore, names: list[str]) -> Figure:
+    fig = _new_figure(11.0, 3.3 * max(len(names), 1))
+    axes = fig.subplots(max(len(names), 1), 2, squeeze=False, sharey="col")
+    for row, name in zip(axes, names, strict=False):
+        data = task_data(store, name)
+        colour = colours(data)
+        for k, (label, series) in enumerate(data.items()):
+            for ax, key in zip(row, ("success", "return"), strict=True):
+                mean, se = series[key]
+                x = np.arange(1, mean.size + 1)
+                ax.fill_between(x, mean - se, mean + se, color=colour[label], alpha=0.15, linewidth=0)
+                ax.plot(
+                    x,
+                    mean,
+                    color=colour[label],
+                    linewidth=1.4,
+                    alpha=0.9,
+                    markersize=5,
+                    gid=label,
+                    label=display_name(label),
+                    markevery=_markevery(k, len(data), mean.size),
+                    **_distinct(k),
+                )
+        optimum = stored_optimum(store, name)
+        if optimum is not None:
+            _optimum_line(row[0], optimum.success, optimum)
+            if optimum.expected_return is not None:
+                _optimum_line(row[1], optimum.expected_return, optimum)
+        row[0].set_ylabel("success rate (band: ± 1 s.e.)")
+        row[1].set_ylabel("return (band: ± 1 s.e.)")
+        for ax in row:
+            ax.set_title(f"{name} ({_seeds_text(summarise(store, name))})", fontsize=9)
+            ax.set_xlabel(f"episode (running mean over the last {TASK_WINDOW})")
+            _integer_episodes(ax, max((len(s["return"][0]) for s in data.values()), default=0))
+    axes[0][0].set_ylim(-0.02, 1.02)
+    _figure_legend(fig, axes.ravel())
+    return fig
 
 
 def task_figure(store: ResultsStore, experiments: Iterable[str], out_dir: str | Path, stem: str) -> list[Path]:
-    """Success rate (the goal reached) and mean return per episode of each agent, one row per experiment (e.g.
-    the true and the learned model of one task), as running means over 10 episodes of the means over seeds.
-    Written as ``<stem>-tasks``."""
+    """Success rate (the goal reached) and return (total score) per episode of each agent, one row per experiment
+    (e.g. the true and the learned model of one task), each column on one y scale (:func:`task_data`: running
+    means over the last 10 episodes, a band of ± 1 standard error over seeds); each agent has its own dash pattern
+    and markers, so that agents whose lines coincide stay told apart. Where the task has an exact model, its
+    optimum within the time-out (:func:`~dpefe._src.envs.optimum.task_optimum`, the task rebuilt from its stored
+    configuration) is a horizontal line on each column. Written as ``<stem>-tasks``."""
     names = [e for e in experiments if summarise(store, e)]
     with _style():
-        fig = _new_figure(10.0, 3.2 * max(len(names), 1))
-        axes = fig.subplots(max(len(names), 1), 2, squeeze=False)
-        for row, name in zip(axes, names, strict=False):
-            summaries = summarise(store, name)
-            for s in summaries:
-                colour = colours([x.agent for x in summaries])[s.agent]
-                x = np.arange(1, s.score.shape[1] + 1)
-                row[0].plot(x, _smoothed(s.goal_rate, 10), color=colour, label=display_name(s.agent))
-                row[1].plot(x, _smoothed(s.mean_score, 10), color=colour, label=display_name(s.agent))
-            row[0].set_ylim(-0.02, 1.02)
-            row[0].set_ylabel("success rate")
-            row[1].set_ylabel("mean return")
-            for ax in row:
-                ax.set_title(f"{name} ({_seeds_text(summaries)})", fontsize=9)
-                ax.set_xlabel("episode (running mean over 10)")
-        axes[0][1].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0)
-        return _save(fig, out_dir, _stem(stem) + "-tasks")
+        return _save(_draw_tasks(store, names), out_dir, _stem(stem) + "-tasks")
+
+
+class SweepPoint(NamedTuple):
+    """One unit of a sweep: its ``label``, its ``agent``, its swept ``values`` (``{"e": 1000.0}``; empty for a unit
+    that sweeps nothing), the ``mean`` score of the episodes ``window`` (1-based, inclusive: the last 10) over its
+    ``seeds`` and its standard error ``se``."""
+
+    label: str
+    agent: str
+    values: dict[str, Any]
+    mean: float
+    se: float
+    window: tuple[int, int]
+    seeds: int
+
+
+def sweep_data(store: ResultsStore, experiment: str) -> list[SweepPoint]:
+    """Every unit of ``experiment`` as a :class:`SweepPoint`: its swept values
+    (:func:`~dpefe._src.experiments.summary.swept_values`) and the mean over seeds of each seed's mean score over
+    its last 10 episodes, the report's window (:func:`~dpefe._src.experiments.summary.last_episodes`)."""
+    swept = swept_values(store, experiment)
+    out = []
+    for s in summarise(store, experiment):
+        window = last_episodes(s.episodes)
+        agent = s.agent.split(" ")[0]
+        out.append(SweepPoint(s.agent, agent, swept.get(s.agent, {}), *s.window(*window), window, s.seeds))
+    return out
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _sweep_axis(ax: Axes, field: str, values: list[Any]) -> tuple[Callable[[Any], float], bool]:
+    """Set up ``ax``'s x axis for ``values`` of ``field``: numbers on a numeric axis (log where they are positive
+    and span a decade or more), anything else as categories in order. Returns where each value goes and whether
+    the axis holds categories."""
+    ax.set_xlabel(field)
+    if all(_is_number(v) for v in values):
+        x = np.unique(np.array(values, dtype=float))
+        if x[0] > 0 and x[-1] >= 10 * x[0]:
+            _sparse_ticks(ax, x)
+            ax.set_xlabel(f"{field} (log scale)")
+        elif x.size <= 12:
+            ax.set_xticks(x)
+        return float, False
+    categories = list(dict.fromkeys(str(v) for v in values))
+    ax.set_xticks(range(len(categories)), categories)
+    ax.set_xlim(-0.5, len(categories) - 0.5)
+    return (lambda v: float(categories.index(str(v)))), True
+
+
+def _line_key(point: SweepPoint, field: str) -> str:
+    """The line of ``point`` in the panel of ``field``: its agent and the values of its other swept options."""
+    others = [f"{k}={v:g}" if _is_number(v) else f"{k}={v}" for k, v in point.values.items() if k != field]
+    return " ".join([point.agent, *others])
+
+
+def _sweep_panel(ax: Axes, field: str, points: list[SweepPoint], colour: dict[str, str], order: dict[str, int]) -> None:
+    """The lines of the units that sweep ``field`` (``order`` numbers each line, for its style), and a horizontal
+    band per unit that sweeps nothing."""
+    lines: dict[str, list[SweepPoint]] = {}
+    for p in points:
+        if field in p.values:
+            lines.setdefault(_line_key(p, field), []).append(p)
+    where, categorical = _sweep_axis(ax, field, [p.values[field] for ps in lines.values() for p in ps])
+    for k, (key, ps) in enumerate(lines.items()):
+        ps = sorted(ps, key=lambda p: where(p.values[field]))
+        shift = 0.06 * (k - (len(lines) - 1) / 2) if categorical else 0.0  # error bars side by side
+        ax.errorbar(
+            [where(p.values[field]) + shift for p in ps],
+            [p.mean for p in ps],
+            yerr=[p.se for p in ps],
+            color=colour[key],
+            capsize=3,
+            linewidth=1.5,
+            markersize=6,
+            alpha=0.9,
+            label=display_name(key),
+            gid=key,
+            **_distinct(order[key]),
+        )
+    for p in points:
+        if not p.values:
+            ax.axhspan(p.mean - p.se, p.mean + p.se, color=colour[p.label], alpha=0.12, linewidth=0)
+            ax.axhline(p.mean, color=colour[p.label], linestyle=":", linewidth=1.4, gid=p.label,
+                       label=f"{display_name(p.label)} (sweeps nothing; band: ± 1 s.e.)")  # fmt: skip
+
+
+def _draw_sweep(store: ResultsStore, experiment: str) -> Figure:
+    points = sweep_data(store, experiment)
+    fields = list(dict.fromkeys(k for p in points for k in p.values))
+    if not fields:
+        raise ConfigError("experiment", f"{experiment!r} has no swept unit with finished runs to draw")
+    keys = dict.fromkeys(_line_key(p, f) for f in fields for p in points if f in p.values)
+    order = {key: k for k, key in enumerate(keys)}
+    colour = colours([*keys, *(p.label for p in points if not p.values)])
+    optimum = stored_optimum(store, experiment)
+    fig = _new_figure(max(6.4, 5.2 * len(fields)), 5.4)
+    axes = fig.subplots(1, len(fields), squeeze=False, sharey=True)[0]
+    for ax, field in zip(axes, fields, strict=True):
+        _sweep_panel(ax, field, points, colour, order)
+        if optimum is not None and optimum.expected_return is not None:
+            _optimum_line(ax, optimum.expected_return, optimum)
+    span = " / ".join(f"{a}-{b}" for a, b in sorted({p.window for p in points}))
+    axes[0].set_ylabel(
+        f"mean total score of episodes {span}\n(the last {LAST_EPISODES}; error bars: ± 1 s.e. over seeds)"
+    )
+    fig.suptitle(f"{experiment}: score against the swept values ({_seeds_text(points)})")
+    _figure_legend(fig, axes, below=True)
+    return fig
+
+
+def sweep_figure(store: ResultsStore, experiment: str, out_dir: str | Path) -> list[Path]:
+    """The score of each unit of the sweep ``experiment`` against its swept value (:func:`sweep_data`: the mean of
+    its last 10 episodes, the report's window, with error bars of ± 1 standard error over seeds), one panel per
+    swept option and one line per agent (and values of its other swept options); numbers on a numeric axis (log
+    where they span a decade), other values as categories; a unit that sweeps nothing as a horizontal band, and
+    the task's optimum return (:func:`task_figure`) as a line. Written as ``<experiment>-sweep``.
+
+    Raises:
+        ConfigError: ``field="experiment"`` where no swept unit of ``experiment`` has finished runs.
+    """
+    with _style():
+        return _save(_draw_sweep(store, experiment), out_dir, _stem(experiment) + "-sweep")
 
 
 # ---------------------------------------------------------------------------------------------- all
@@ -576,10 +820,11 @@ def draw_all(
     store: ResultsStore, out_dir: str | Path, *, mazes: Mapping[str, tuple[Maze, int | None]]
 ) -> dict[str, list[Path]]:
     """Every figure ``store`` supports, into ``out_dir``: ``performance:<experiment>`` for each experiment with
-    episodes (not the e sweeps, ``paper/e-sweep...``), ``e-sweep`` if there are e sweeps, ``learned-c:<experiment>``
-    for each experiment named ``...learned-c`` with stored preferences (on ``mazes[env]``, else the packaged
-    maze), ``complexity:<experiment>`` for each experiment with timings, ``tasks:<task>`` for the experiments on
-    other tasks (grouped by task), and ``maze:<name>`` for each entry ``name -> (maze, goal)`` of ``mazes``.
+    episodes (not the e sweeps, ``paper/e-sweep...``), ``e-sweep`` if there are e sweeps, ``sweep:<experiment>`` for
+    each other experiment with swept units (:func:`sweep_figure`), ``learned-c:<experiment>`` for each experiment
+    named ``...learned-c`` with stored preferences (on ``mazes[env]``, else the packaged maze),
+    ``complexity:<experiment>`` for each experiment with timings, ``tasks:<task>`` for the experiments on other
+    tasks (grouped by task), and ``maze:<name>`` for each entry ``name -> (maze, goal)`` of ``mazes``.
     Returns ``{figure key: paths written}``."""
     from ..envs.maze import MAZE_NAMES, load_maze
 
@@ -592,6 +837,9 @@ def draw_all(
             out[f"performance:{name}"] = performance_figure(store, name, out_dir)
     if sweeps:
         out["e-sweep"] = e_sweep_figure(store, sweeps, out_dir)
+    for name in run:
+        if not name.startswith(_E_SWEEP) and any(p.values for p in sweep_data(store, name)):
+            out[f"sweep:{name}"] = sweep_figure(store, name, out_dir)
     for name in names:
         env = (store.experiment_config(name) or {}).get("env")
         has_c = any(store.preferences(name, agent) for agent in ("dpefe", "aif-t1"))

@@ -4,12 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .store import ResultsStore
 
-__all__ = ["AgentSummary", "summarise"]
+__all__ = ["AgentSummary", "summarise", "swept_values", "last_episodes", "LAST_EPISODES"]
+
+#: The report's window of the last episodes: a run's score at its end is its mean over them.
+LAST_EPISODES = 10
 
 
 @dataclass(frozen=True)
@@ -74,4 +78,22 @@ def summarise(
             i = index[seed]
             score[i, episode], steps[i, episode], reached[i, episode] = sc, n_steps, goal
         out.append(AgentSummary(agent, len(index), score, steps, reached))
+    return out
+
+
+def last_episodes(episodes: int) -> tuple[int, int]:
+    """The window of the last :data:`LAST_EPISODES` episodes of ``episodes``, 1-based and inclusive (all of them
+    when there are fewer)."""
+    return max(1, episodes - LAST_EPISODES + 1), episodes
+
+
+def swept_values(store: ResultsStore, experiment: str) -> dict[str, dict[str, Any]]:
+    """Per unit label of ``experiment``: its swept options and their values (``{"e": 1000.0}`` for the unit
+    ``"aif-t1 e=1000"``; empty for a unit that sweeps nothing), read from the options stored with the unit for the
+    names its label gives (:meth:`~dpefe._src.experiments.config.Experiment.units`)."""
+    out = {}
+    for label, config in store.agents(experiment):
+        options = config.get("options") or {}
+        names = [word.partition("=")[0] for word in label.split(" ")[1:] if "=" in word]
+        out[label] = {name: options[name] for name in names if name in options}
     return out
