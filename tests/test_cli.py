@@ -146,17 +146,6 @@ def test_the_console_script_is_installed():
     assert callable(script.load())
 
 
-def test_the_progress_bar_names_one_experiment_or_counts_several():
-    from dpefe._src.cli import _Bar
-
-    bar = _Bar(quiet=False)
-    bar.add("paper/det-11x11", 10)
-    assert bar.bar.desc.startswith("paper/det-11x11")
-    bar.add("paper/learned-c", 5)  # the batches of both now run mixed: the bar must not name the last one added
-    assert bar.bar.desc.startswith("2 experiments") and bar.bar.total == 15
-    bar.close()
-
-
 def test_the_kinds_of_environment_are_one_list_that_help_list_and_refusals_read(capsys):
     from dpefe import MAZE_NAMES
     from dpefe._src.envs.kinds import ENV_KINDS

@@ -134,3 +134,91 @@ def test_the_schedule_starts_the_costliest_unit_and_then_takes_each_units_batche
         ("large", "dpefe", 20), ("large", "q-learning", 20), ("small", "random", 20),
     ]  # fmt: skip
     assert sorted(map(id, schedule(batches))) == sorted(map(id, batches))  # every batch once
+
+
+def _delivered(episodes):
+    """``(experiment, unit, seed, episode, ...)`` rows as the store's ``episodes()`` gives them."""
+    return sorted(
+        (e.experiment, e.unit, e.seed, e.row.episode, e.row.steps, e.row.score, int(e.row.reached_goal), e.row.goal,
+         e.row.start, int(e.row.terminated), int(e.row.truncated))
+        for e in episodes
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("backend", ["serial", "process"])
+def test_callbacks_receive_every_stored_episode_once_and_in_order(tmp_path, backend):
+    store, received = ResultsStore(tmp_path), []
+    run_experiment(SMALL, store, backend=backend, workers=2, callbacks=[received.append])
+    assert _delivered(received) == store.episodes()  # every episode once, as stored
+    runs = {}
+    for e in received:
+        runs.setdefault((e.unit, e.seed), []).append(e.row.episode)
+        assert e.agent == e.unit and e.experiment == "small"
+    assert all(order == [0, 1, 2] for order in runs.values()) and len(runs) == 4 * 3
+
+
+def test_serial_callbacks_receive_each_episode_before_its_run_is_stored(tmp_path):
+    store, stored_then = ResultsStore(tmp_path), []
+    run_experiment(SMALL, store, backend="serial", callbacks=[lambda e: stored_then.append(
+        e.seed in store.finished_seeds(e.experiment, e.unit))])  # fmt: skip
+    assert len(stored_then) == 36 and not any(stored_then)
+
+
+def test_pool_callbacks_receive_episodes_while_their_batch_runs(tmp_path):
+    store, first = ResultsStore(tmp_path), []
+    exp = Experiment(name="long", agents=("random",), env="maze-21x21", seeds=2, episodes=300, batch_size=2)
+
+    def note(episode) -> None:
+        if not first:
+            first.append((episode.row.episode, [r["status"] for r in store.runs("long")]))
+
+    run_experiment(exp, store, backend="process", workers=2, callbacks=[note])
+    assert first == [(0, ["running", "running"])]  # the first episode came while its batch ran
+
+
+@pytest.mark.parametrize("backend", ["serial", "process"])
+def test_a_callback_that_raises_stops_the_run_keeps_the_stored_rows_and_reaches_the_caller(tmp_path, backend):
+    exp = Experiment(name="stop", agents=("random", "q-learning"), seeds=4, episodes=2, max_steps=50, batch_size=1)
+    seen = []
+
+    def full(episode) -> None:
+        seen.append(episode)
+        if len(seen) == 5:
+            raise RuntimeError("the log is full")
+
+    store = ResultsStore(tmp_path / "stopped")
+    with pytest.raises(RuntimeError, match="the log is full"):
+        run_experiment(exp, store, backend=backend, workers=2, callbacks=[full])
+    runs = store.runs("stop")
+    status = {(r["agent"], r["seed"]): (r["status"], r["error"]) for r in runs}
+    assert {s for s, _ in status.values()} <= {"finished", "stopped"} and "stopped" in {s for s, _ in status.values()}
+    assert all(e == "RuntimeError: the log is full" for s, e in status.values() if s == "stopped")
+    finished = {k for k, (s, _) in status.items() if s == "finished"}
+    assert {tuple(r[1:3]) for r in store.episodes("stop")} == finished  # only finished runs have rows
+    assert all(len(store.episodes("stop", a)) == 2 * len([k for k in finished if k[0] == a]) for a in exp.agents)
+    if backend == "serial":  # the units' batches in turn, two episodes each: the 5th is random seed 1's first
+        assert finished == {("random", 0), ("q-learning", 0)}
+    run_experiment(exp, store, backend=backend, workers=2)  # resumed: as if never stopped
+    whole = ResultsStore(tmp_path / "whole")
+    run_experiment(exp, whole, backend="serial")
+    assert store.episodes() == whole.episodes()
+
+
+def test_ray_callbacks_receive_every_stored_episode_once(tmp_path):
+    pytest.importorskip("ray")
+    store, received = ResultsStore(tmp_path), []
+    run_experiment(SMALL, store, backend="ray", workers=2, callbacks=[received.append])
+    assert _delivered(received) == store.episodes()
+
+
+@pytest.mark.parametrize(
+    ("options", "field"),
+    [({"callbacks": print}, "callbacks"), ({"callbacks": [print, 3]}, "callbacks"), ({"progress": "yes"}, "progress")],
+)
+def test_bad_callbacks_or_progress_are_refused_before_anything_is_stored(tmp_path, options, field):
+    from dpefe import ConfigError
+
+    store = ResultsStore(tmp_path)
+    with pytest.raises(ConfigError, match=f"^{field}: "):
+        run_experiment(SMALL, store, backend="serial", **options)
+    assert store.experiments() == []

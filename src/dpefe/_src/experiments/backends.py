@@ -5,8 +5,9 @@ A :class:`Batch` is one unit (agent and settings) and some of its seeds, stepped
 the store: workers never touch a file. A run's rows depend only on its seed, so every backend gives the same rows.
 
 Workers are spawned (not forked: the compiled kernels' thread pool is not fork-safe) and run their kernels on one
-thread each, the pool's processes taking the cores instead. Progress (agent-steps and episodes) flows back through
-a queue while a batch runs.
+thread each, the pool's processes taking the cores instead. While a batch runs, its start, its agent-steps (about
+every half second) and the rows of its finished episodes flow back to the caller, through a queue from the pool's
+workers or Ray's.
 """
 
 from __future__ import annotations
@@ -20,14 +21,18 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ..checks import Choice
 from ..errors import ConfigError
 from ..seeds import RunSeeds
 from .config import Experiment, Unit
-from .results import RunResult
+from .results import EpisodeRow, RunResult
 
-__all__ = ["Backend", "Batch", "Progress", "run_batch_of", "execute", "default_workers"]
+if TYPE_CHECKING:
+    from .progress import Estimate
+
+__all__ = ["Backend", "Batch", "Progress", "Report", "OnProgress", "run_batch_of", "execute", "default_workers"]
 
 
 class Backend(Choice):
@@ -49,10 +54,21 @@ class Batch:
 
 @dataclass
 class Progress:
-    """Callbacks for progress: agent-steps taken and episodes finished (each called with a count)."""
+    """Callbacks for a run's progress, in the calling process: agent-steps taken and episodes finished (each called
+    with a count), and the time left (an :class:`~dpefe._src.experiments.progress.Estimate`, about every half
+    second and as each batch ends)."""
 
     steps: Callable[[int], None] = lambda n: None
     episodes: Callable[[int], None] = lambda n: None
+    estimate: Callable[[Estimate], None] = lambda estimate: None
+
+
+#: What a batch reports as it runs: ``(agent-steps, rows)``, the agent-steps taken since its last report and the
+#: rows of the episodes just finished as ``(seed, row)`` pairs; ``(0, [])`` once, as it starts.
+Report = Callable[[int, list[tuple[int, EpisodeRow]]], None]
+
+#: A batch's report as the caller receives it: ``(batch, agent-steps, rows)``.
+OnProgress = Callable[[Batch, int, list[tuple[int, EpisodeRow]]], None]
 
 
 def default_workers() -> int:
@@ -63,14 +79,16 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def run_batch_of(batch: Batch, progress: Progress | None = None) -> list[RunResult]:
-    """Step the runs of ``batch`` through their episodes; their results in the order of ``batch.seeds``."""
+def run_batch_of(batch: Batch, report: Report | None = None) -> list[RunResult]:
+    """Step the runs of ``batch`` through their episodes, telling ``report`` as they go; their results in the order
+    of ``batch.seeds``."""
     from .agents import build_agent
     from .runner import run_batch
 
+    report = report or (lambda steps, rows: None)
+    report(0, [])
     exp, unit = batch.experiment, batch.unit
     task = exp.task()
-    progress = progress or Progress()
     env = task.make_vector_env(len(batch.seeds))
     agent = build_agent(unit.agent, task, list(batch.seeds), preset=exp.preset, model=exp.model, **unit.options)
     try:
@@ -82,8 +100,8 @@ def run_batch_of(batch: Batch, progress: Progress | None = None) -> list[RunResu
             episodes=exp.episodes,
             tell_goals=exp.told(unit.agent),
             keep_preferences=exp.keep_preferences,
-            on_episodes=progress.episodes,
-            on_steps=progress.steps,
+            on_steps=lambda steps: report(steps, []),
+            on_rows=lambda rows: report(0, rows),
         )
     finally:
         env.close()
@@ -91,6 +109,24 @@ def run_batch_of(batch: Batch, progress: Progress | None = None) -> list[RunResu
 
 OnResult = Callable[[Batch, list[RunResult]], None]
 OnError = Callable[[Batch, BaseException], None]
+
+
+class _ReportFailed(BaseException):
+    """The caller's ``on_progress`` raised ``error`` inside a serial batch: the caller's error, not the batch's."""
+
+    def __init__(self, error: Exception) -> None:
+        super().__init__(error)
+        self.error = error
+
+
+def _guarded(on_progress: OnProgress, batch: Batch) -> Report:
+    def report(steps: int, rows: list[tuple[int, EpisodeRow]]) -> None:
+        try:
+            on_progress(batch, steps, rows)
+        except Exception as exc:
+            raise _ReportFailed(exc) from exc
+
+    return report
 
 
 def check_backend(
@@ -124,32 +160,36 @@ def execute(
     *,
     on_result: OnResult,
     on_error: OnError,
-    progress: Progress | None = None,
+    on_progress: OnProgress | None = None,
     workers: int | None = None,
     address: str | None = None,
 ) -> None:
-    """Run every batch on ``backend``, calling ``on_result`` (or ``on_error``) in this process as each ends.
+    """Run every batch on ``backend``, calling ``on_result`` (or ``on_error``) in this process as each ends, and
+    ``on_progress`` with each batch's reports (:data:`Report`) as they arrive: at once on the serial backend,
+    within a quarter of a second on the others. An error of ``on_progress`` stops every batch and is raised.
 
     Args:
         workers: processes of the ``process`` backend, or CPUs of a local Ray instance (default: all cores).
         address: the Ray cluster to join (``ray`` backend; default: start a local instance).
     """
     backend, workers = _checked_options(backend, workers, address)  # the address is tried by check_backend
-    progress = progress or Progress()
+    on_progress = on_progress or (lambda batch, steps, rows: None)
     if backend is Backend.SERIAL or not batches:
         for batch in batches:
             try:
-                results = run_batch_of(batch, progress)
+                results = run_batch_of(batch, _guarded(on_progress, batch))
             except (KeyboardInterrupt, SystemExit):
                 raise
+            except _ReportFailed as failed:
+                raise failed.error from None
             except Exception as exc:  # recorded in the store and reported by the caller
                 on_error(batch, exc)
             else:
                 on_result(batch, results)
     elif backend is Backend.PROCESS:
-        _execute_in_pool(batches, on_result, on_error, progress, workers or default_workers())
+        _execute_in_pool(batches, on_result, on_error, on_progress, workers or default_workers())
     else:
-        _execute_on_ray(batches, on_result, on_error, progress, workers, address)
+        _execute_on_ray(batches, on_result, on_error, on_progress, workers, address)
 
 
 # ---------------------------------------------------------------------------- process pool
@@ -175,25 +215,26 @@ def _exit_with_parent(parent: int, every: float = 0.5) -> None:
     os._exit(1)
 
 
-def _queue_progress(queue) -> Progress:
-    return Progress(steps=lambda n: queue.put(("steps", n)), episodes=lambda n: queue.put(("episodes", n)))
+def _queued(queue, index: int) -> Report:
+    """A report that puts ``(index, steps, rows)`` on ``queue`` (the batch's index in the caller's list)."""
+    return lambda steps, rows: queue.put((index, steps, rows))
 
 
-def _pool_work(batch: Batch) -> list[RunResult]:
-    return run_batch_of(batch, _queue_progress(_worker_queue))
+def _pool_work(index: int, batch: Batch) -> list[RunResult]:
+    return run_batch_of(batch, _queued(_worker_queue, index))
 
 
-def _drain(queue, progress: Progress, get: Callable) -> None:
+def _drain(queue, batches: Sequence[Batch], on_progress: OnProgress, get: Callable) -> None:
     while True:
         try:
             items = get(queue)
         except queue_module.Empty:
             return
-        for kind, n in items:
-            (progress.steps if kind == "steps" else progress.episodes)(n)
+        for index, steps, rows in items:
+            on_progress(batches[index], steps, rows)
 
 
-def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:
+def _execute_in_pool(batches, on_result, on_error, on_progress, workers) -> None:
     import multiprocessing
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -210,10 +251,10 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:
     pending: dict = {}
     try:
         with _interrupt_deferred():  # a worker half spawned when the parent exits would print a traceback
-            pending = {pool.submit(_pool_work, b): b for b in batches}
+            pending = {pool.submit(_pool_work, i, b): b for i, b in enumerate(batches)}
         while pending:
             done, _ = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
-            _drain(queue, progress, lambda q: [q.get_nowait()])
+            _drain(queue, batches, on_progress, lambda q: [q.get_nowait()])
             for future in done:
                 batch = pending.pop(future)
                 try:
@@ -222,7 +263,7 @@ def _execute_in_pool(batches, on_result, on_error, progress, workers) -> None:
                     on_error(batch, exc)
                 else:
                     on_result(batch, results)
-        _drain(queue, progress, lambda q: [q.get_nowait()])
+        _drain(queue, batches, on_progress, lambda q: [q.get_nowait()])
     finally:
         manager = getattr(pool, "_executor_manager_thread", None)
         if pending:  # interrupted or failed: stop the workers now, not after their batches
@@ -286,14 +327,14 @@ def _stop_workers(pool) -> None:  # a ProcessPoolExecutor
 # ---------------------------------------------------------------------------- ray
 
 
-def _ray_work(batch: Batch, queue) -> list[RunResult]:  # a ray.util.queue.Queue
+def _ray_work(index: int, batch: Batch, queue) -> list[RunResult]:  # a ray.util.queue.Queue
     from ..threads import one_thread_per_process
 
     one_thread_per_process()
-    return run_batch_of(batch, _queue_progress(queue))
+    return run_batch_of(batch, _queued(queue, index))
 
 
-def _execute_on_ray(batches, on_result, on_error, progress, workers, address) -> None:
+def _execute_on_ray(batches, on_result, on_error, on_progress, workers, address) -> None:
     try:
         import ray
         from ray.util.queue import Queue
@@ -305,10 +346,10 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
             _start_ray(ray, address, workers)
         queue = Queue()
         task = ray.remote(num_cpus=1, max_retries=3)(_ray_work)  # a worker that dies is retried
-        pending = {task.remote(b, queue): b for b in batches}
+        pending = {task.remote(i, b, queue): b for i, b in enumerate(batches)}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1, timeout=0.25)
-            _drain(queue, progress, lambda q: q.get_nowait_batch(q.qsize()) or _empty())
+            _drain(queue, batches, on_progress, lambda q: q.get_nowait_batch(q.qsize()) or _empty())
             for ref in done:
                 batch = pending.pop(ref)
                 try:
@@ -317,7 +358,7 @@ def _execute_on_ray(batches, on_result, on_error, progress, workers, address) ->
                     on_error(batch, getattr(exc, "cause", None) or exc)
                 else:
                     on_result(batch, results)
-        _drain(queue, progress, lambda q: q.get_nowait_batch(q.qsize()) or _empty())
+        _drain(queue, batches, on_progress, lambda q: q.get_nowait_batch(q.qsize()) or _empty())
         queue.shutdown()
     except BaseException:
         if started_here:  # no Ray process outlives a stopped command, and none of their farewells is printed

@@ -1,20 +1,26 @@
 """Running an experiment: every run (unit, seed) not yet finished in the store, in batches on a backend, each
-run written to the store by this process as soon as its batch returns it."""
+run written to the store by this process as soon as its batch returns it, and each finished episode handed to the
+caller's callbacks as it arrives."""
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
-from ..errors import ExperimentFailed, stop_reason
+from ..errors import ConfigError, ExperimentFailed, stop_reason
 from .agents import build_agent
 from .backends import Backend, Batch, Progress, check_backend, default_workers, execute
 from .config import Experiment, Unit
-from .results import RunResult
+from .progress import FinishedEpisode, ProgressBar, TimeLeft, Work
+from .results import EpisodeRow, RunResult
 from .store import ResultsStore
 
 __all__ = ["run_experiment", "run_experiments", "plan_batches", "Outcome", "check_units"]
+
+#: What a callback of :func:`run_experiments` is: called with each finished episode.
+Callback = Callable[[FinishedEpisode], object]
 
 
 @dataclass
@@ -100,7 +106,8 @@ def run_experiments(
     backend: Backend | str = Backend.SERIAL,
     workers: int | None = None,
     address: str | None = None,
-    progress: Progress | None = None,
+    progress: bool | Progress | None = None,
+    callbacks: Sequence[Callback] = (),
     on_plan: Callable[[Experiment, Outcome, int], None] | None = None,
 ) -> list[Outcome]:
     """Run every (unit, seed) of ``experiments`` not yet finished in ``store``, all batches on one backend
@@ -111,7 +118,11 @@ def run_experiments(
         backend: ``"serial"``, ``"process"`` or ``"ray"`` (see :mod:`dpefe._src.experiments.backends`).
         workers: processes (or local Ray CPUs); default all cores.
         address: a Ray cluster's address.
-        progress: callbacks for agent-steps and episodes as they happen.
+        progress: True: the command line's progress bar on standard error, with the time left
+            (:mod:`dpefe._src.experiments.progress`); a :class:`Progress`: its callbacks.
+        callbacks: each called in this process with every episode as it finishes (a
+            :class:`~dpefe._src.experiments.progress.FinishedEpisode`, which says when); one that raises stops
+            every batch, its runs not stored marked ``stopped`` with the error, which is raised here.
         on_plan: called for each experiment before anything runs, with the outcome so far (runs already
             stored) and the number of runs to make.
     Returns:
@@ -120,19 +131,14 @@ def run_experiments(
         ConfigError: for a bad option (before anything is stored).
         ExperimentFailed: when a batch raised (after every other batch has run and been stored).
     """
-
     backend, workers = check_backend(backend, workers, address)
+    callbacks = _checked_following(progress, callbacks)
     for experiment in experiments:
         check_units(experiment)
-    outcomes, batches = [], []
-    for experiment in experiments:
-        outcome, todo = _register(experiment, store)
-        outcomes.append(outcome)
-        if on_plan is not None:
-            on_plan(experiment, outcome, sum(len(s) for _, s in todo))
-        batches += plan_batches(experiment, todo, backend, workers or default_workers())
-    batches = schedule(batches)
-    writer = _Writer(store, {id(e): o for e, o in zip(experiments, outcomes, strict=True)})
+    outcomes, batches = _plan(experiments, store, backend, workers or default_workers(), on_plan)
+    at_once = 1 if backend is Backend.SERIAL else workers or default_workers()
+    follow = _Follow(batches, at_once, progress, callbacks, experiments)
+    writer = _Writer(store, {id(e): o for e, o in zip(experiments, outcomes, strict=True)}, follow)
     try:
         for b in batches:
             store.mark_running(b.experiment.label, b.unit.label, b.seeds, b.experiment.unit_config(b.unit))
@@ -141,23 +147,133 @@ def run_experiments(
             backend,
             on_result=writer.result,
             on_error=writer.error,
-            progress=progress,
+            on_progress=follow.progress,
             workers=workers,
             address=address,
         )
-    except BaseException as exc:  # a Ctrl-C, a SIGTERM, a backend that would not start: no run is left running
+    except BaseException as exc:  # a Ctrl-C, a SIGTERM, a callback's error: no run is left running
         writer.stopped(batches, exc)
         raise
+    finally:
+        follow.close()
     if writer.failures:
         raise ExperimentFailed(f"{len(writer.failures)} batch(es) failed, first: {writer.failures[0]}")
     return outcomes
 
 
-class _Writer:
-    """Writes each batch's runs to the store as the backend returns them (and marks failed batches)."""
+def _plan(
+    experiments: Sequence[Experiment], store: ResultsStore, backend: Backend, workers: int, on_plan
+) -> tuple[list[Outcome], list[Batch]]:
+    """Each experiment registered (``on_plan`` told), its outcome so far, and the batches to run, scheduled."""
+    outcomes, batches = [], []
+    for experiment in experiments:
+        outcome, todo = _register(experiment, store)
+        outcomes.append(outcome)
+        if on_plan is not None:
+            on_plan(experiment, outcome, sum(len(s) for _, s in todo))
+        batches += plan_batches(experiment, todo, backend, workers)
+    return outcomes, schedule(batches)
 
-    def __init__(self, store: ResultsStore, outcomes: dict[int, Outcome]) -> None:
-        self.store, self.outcomes, self.failures = store, outcomes, []
+
+def _checked_following(progress: object, callbacks: object) -> list[Callback]:
+    if progress is not None and not isinstance(progress, (bool, Progress)):
+        raise ConfigError("progress", f"expected True, False or a Progress, got {type(progress).__name__}")
+    if callable(callbacks) or isinstance(callbacks, (str, bytes)) or not isinstance(callbacks, Sequence):
+        raise ConfigError("callbacks", f"expected a list of callables, got {type(callbacks).__name__}")
+    for callback in callbacks:
+        if not callable(callback):
+            raise ConfigError("callbacks", f"expected callables, got {callback!r}")
+    return list(callbacks)
+
+
+class _Follow:
+    """What the caller follows while the batches run: each finished episode once, a run's in order (to the
+    callbacks, the count of episodes and the time left), the agent-steps, and the time left (shown by the bar,
+    handed to ``progress.estimate``)."""
+
+    #: Seconds between two estimates of the time left.
+    EVERY = 0.5
+
+    def __init__(
+        self,
+        batches: list[Batch],
+        workers: int,
+        progress: bool | Progress | None,
+        callbacks: list[Callback],
+        experiments: Sequence[Experiment],
+    ) -> None:
+        self.batches, self.callbacks = batches, callbacks
+        label = experiments[0].label if len(experiments) == 1 else f"{len(experiments)} experiments"
+        self.index = {id(b): i for i, b in enumerate(batches)}
+        self.next_episode: dict[tuple[int, int], int] = {}  # (batch index, seed) -> its next episode to hand on
+        self.counts = progress if isinstance(progress, Progress) else Progress()
+        self.bar = ProgressBar(label) if progress is True and batches else None
+        self.time_left = TimeLeft([_work(b) for b in batches], workers=workers, start=time.perf_counter())
+        self.shown = -math.inf
+
+    def progress(self, batch: Batch, steps: int, rows: list[tuple[int, EpisodeRow]]) -> None:
+        i, now = self.index[id(batch)], time.perf_counter()
+        if steps == 0 and not rows:
+            self.time_left.started(i, now)
+        if steps:
+            self.counts.steps(steps)
+            self.time_left.stepped(i, steps, now)
+        self._hand_on(i, rows)
+        self._show(now)
+
+    def ended(self, batch: Batch, results: list[RunResult] | None) -> None:
+        """``batch`` has returned ``results`` (None: it failed): its episodes not handed on yet are, now."""
+        i = self.index[id(batch)]
+        if results is not None:
+            self._hand_on(i, [(r.seed, row) for r in results for row in r.episodes])
+        steps = None if results is None else sum(r.steps for r in results)
+        now = time.perf_counter()
+        self.time_left.ended(i, now, steps)
+        self._show(now, force=True)
+
+    def _hand_on(self, i: int, rows: list[tuple[int, EpisodeRow]]) -> None:
+        fresh = []
+        for seed, row in rows:  # a retried Ray task, or a batch's rows from its result, repeat episodes
+            if row.episode == self.next_episode.get((i, seed), 0):
+                self.next_episode[(i, seed)] = row.episode + 1
+                fresh.append((seed, row))
+        if not fresh:
+            return
+        self.time_left.finished(i, fresh)
+        self.counts.episodes(len(fresh))
+        batch = self.batches[i]
+        for seed, row in fresh if self.callbacks else ():
+            episode = FinishedEpisode(batch.experiment.label, batch.unit.label, batch.unit.agent, seed, row)
+            for callback in self.callbacks:
+                callback(episode)
+
+    def _show(self, now: float, force: bool = False) -> None:
+        if not force and now - self.shown < self.EVERY:
+            return
+        self.shown = now
+        estimate = self.time_left.estimate(now)
+        self.counts.estimate(estimate)
+        if self.bar is not None:
+            self.bar.show(estimate)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _work(batch: Batch) -> Work:
+    task = batch.experiment.task()
+    exp = batch.experiment
+    return Work((exp.label, batch.unit.label), batch.unit.agent, len(batch.seeds), exp.episodes, task.max_steps,
+                task.num_states)  # fmt: skip
+
+
+class _Writer:
+    """Writes each batch's runs to the store as the backend returns them (and marks failed batches), then tells
+    ``follow``."""
+
+    def __init__(self, store: ResultsStore, outcomes: dict[int, Outcome], follow: _Follow) -> None:
+        self.store, self.outcomes, self.follow, self.failures = store, outcomes, follow, []
         self.ended: set[int] = set()  # the ids of the batches written or marked failed
 
     def result(self, batch: Batch, results: list[RunResult]) -> None:
@@ -167,6 +283,7 @@ class _Writer:
         )
         self.outcomes[id(exp)].made.setdefault(batch.unit.label, []).extend(results)
         self.ended.add(id(batch))
+        self.follow.ended(batch, results)
 
     def stopped(self, batches: Sequence[Batch], exc: BaseException) -> None:
         """Mark the runs of the batches not written (nor failed) ``stopped``, with why: ``interrupted`` or
@@ -182,6 +299,7 @@ class _Writer:
         self.store.mark_failed(batch.experiment.label, batch.unit.label, batch.seeds, message)
         self.ended.add(id(batch))
         self.failures.append(f"{batch.experiment.label} {batch.unit.label} seeds {batch.seeds[0]}..: {message}")
+        self.follow.ended(batch, None)
 
 
 def _register(experiment: Experiment, store: ResultsStore) -> tuple[Outcome, list[tuple[Unit, list[int]]]]:

@@ -54,7 +54,7 @@ def reproduce(
     backend: Backend | str = Backend.PROCESS,
     workers: int | None = None,
     address: str | None = None,
-    progress: Progress | None = None,
+    progress: bool | Progress | None = None,
     on_experiment: Callable[[Experiment, Outcome, int], None] | None = None,
     beside: Sequence[ResultsStore] = (),
 ) -> Path:
@@ -63,6 +63,7 @@ def reproduce(
 
     Args:
         on_experiment: called before each experiment runs with it, the runs already stored and the runs to make.
+        progress: True: the progress bar with the time left; a ``Progress``: its callbacks (see ``run_experiments``).
         beside: other stores (the other preset's reproduction) whose claims the report sets beside this one's.
     """
     from .complexity import measure_complexity
