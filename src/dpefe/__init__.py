@@ -25,7 +25,8 @@ from ._src.agents.baselines import DynaQAgent, DynaQConfig, QLearningAgent, QLea
 from ._src.agents.dpefe import BeyondHorizon, DPEFEAgent, DPEFEConfig, Replan
 from ._src.agents.engines import Engine
 from ._src.agents.forward import CAIFAgent, CAIFConfig, SIAgent, SIConfig
-from ._src.agents.protocol import Agent, AgentConfig
+from ._src.agents.protocol import Agent, AgentConfig, Decision
+from ._src.agents.saving import load_agent
 from ._src.agents.si_dpefe import SIDPEFEAgent, SIDPEFEConfig
 from ._src.envs.grid import GridTask, paper_task
 from ._src.envs.maze import MAZE_NAMES, Maze, load_maze
@@ -66,6 +67,8 @@ _LAZY: dict[str, tuple[str, str]] = {
     "tmaze_task": ("dpefe._src.envs.tmaze", "tmaze_task"),
     "GymTask": ("dpefe._src.envs.gym_tasks", "GymTask"),
     "MiniGridDiscrete": ("dpefe._src.envs.minigrid", "MiniGridDiscrete"),
+    "task_optimum": ("dpefe._src.envs.optimum", "task_optimum"),
+    "Optimum": ("dpefe._src.envs.optimum", "Optimum"),
     "ModelKind": ("dpefe._src.experiments.agents", "ModelKind"),
     "Preset": ("dpefe._src.experiments.agents", "Preset"),
     "build_agent": ("dpefe._src.experiments.agents", "build_agent"),
@@ -83,8 +86,15 @@ _LAZY: dict[str, tuple[str, str]] = {
     "RunResult": ("dpefe._src.experiments.results", "RunResult"),
     "ResultsStore": ("dpefe._src.experiments.store", "ResultsStore"),
     "EpisodeRow": ("dpefe._src.experiments.results", "EpisodeRow"),
+    "FinishedEpisode": ("dpefe._src.experiments.progress", "FinishedEpisode"),
     "AgentSummary": ("dpefe._src.experiments.summary", "AgentSummary"),
     "summarise": ("dpefe._src.experiments.summary", "summarise"),
+    "Trace": ("dpefe._src.experiments.trace", "Trace"),
+    "trace": ("dpefe._src.experiments.trace", "trace"),
+    "trace_unit": ("dpefe._src.experiments.trace", "trace_unit"),
+    "load_trace": ("dpefe._src.experiments.trace", "load_trace"),
+    "write_animation": ("dpefe._src.experiments.animation", "write_animation"),
+    "frame_strip": ("dpefe._src.experiments.animation", "frame_strip"),
 }
 
 
@@ -116,6 +126,8 @@ __all__ = [
     "tmaze_task",
     "GymTask",
     "MiniGridDiscrete",
+    "task_optimum",
+    "Optimum",
     "ModelKind",
     "AGENTS",
     "AIFConfig",
@@ -123,6 +135,7 @@ __all__ = [
     "ActiveInferenceAgent",
     "ActiveInferenceConfig",
     "Agent",
+    "Decision",
     "AgentConfig",
     "AgentSummary",
     "BeyondHorizon",
@@ -138,6 +151,7 @@ __all__ = [
     "ENV_IDS",
     "Engine",
     "EpisodeRow",
+    "FinishedEpisode",
     "FullyObserved",
     "GenerativeModel",
     "GridTask",
@@ -188,6 +202,7 @@ __all__ = [
     "first_action_marginal",
     "infer_states",
     "kl_divergence",
+    "load_agent",
     "load_maze",
     "log_stable",
     "make_vector_env",
@@ -202,6 +217,12 @@ __all__ = [
     "si_search",
     "softmax",
     "summarise",
+    "Trace",
+    "trace",
+    "trace_unit",
+    "load_trace",
+    "write_animation",
+    "frame_strip",
     "update_desirability",
     "z_learning_rate",
 ]

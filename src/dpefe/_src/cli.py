@@ -90,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.required = True
     _add_run(commands)
     _add_reproduce(commands)
+    _add_trace(commands)
     lister = commands.add_parser(
         "list",
         help="list the agents, environments and named experiments",
@@ -146,7 +147,6 @@ def _add_backend(command) -> None:
 def _add_run(commands) -> None:
     """The ``run`` command and its options."""
     from .envs.kinds import env_names
-    from .envs.maze import MAZE_NAMES
 
     run = commands.add_parser(
         "run",
@@ -157,32 +157,9 @@ def _add_run(commands) -> None:
         "share of runs reaching the goal) and store every episode in DIR/results.sqlite. Runs already in the "
         "store are not run again, so an interrupted command resumes where it stopped.",
     )
-    run.add_argument("experiment", nargs="?", default=None, metavar="EXPERIMENT", help="paper/NAME or FILE.toml")
-    run.add_argument("--env", default=None, metavar="ENV",
-                     help=f"{env_names()} (default {MAZE_NAMES[0]}; see 'dpefe list')")  # fmt: skip
-    run.add_argument("--env-option", action="append", default=None, metavar="KEY=VALUE", dest="env_option",
-                     help="an option of the task (e.g. --env-option map_name=8x8); repeatable")  # fmt: skip
-    run.add_argument("--model", default=None, choices=("true", "learned"),
-                     help="agents with a generative model get the task's true model or learn B (default: the "
-                     "task's: learned on the mazes, true where the task publishes one)")  # fmt: skip
+    _add_task(run)
     run.add_argument("--agent", default=None, type=_parse_agents, metavar="NAMES",
                      help="agent, or comma-separated agents, or 'all' (see 'dpefe list'; default: dpefe)")  # fmt: skip
-    run.add_argument("--stochastic", action="store_true", default=None, help="25%% / 25%% noise (a POMDP)")
-    run.add_argument("--noise", default=None, choices=("paper", "reference"),
-                     help="noise model of --stochastic: the paper's POMDP or the published code's")  # fmt: skip
-    run.add_argument("--goal-change", type=_positive, default=None, metavar="K",
-                     help="move the goal to a random cell every K episodes (the paper uses 10)")  # fmt: skip
-    run.add_argument("--preset", default=None, choices=("paper", "reference"),
-                     help="agent settings: this package's paper-faithful defaults or the published code's")  # fmt: skip
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="settings",
-                     help="set a field (episodes=10) or an agent option (dpefe.alpha=16); repeatable")  # fmt: skip
-    run.add_argument("--seeds", type=_positive, default=None, metavar="N", help="runs per agent (default: 5)")
-    run.add_argument("--seed-start", type=_non_negative, default=None, metavar="S", help="first seed (default: 0)")
-    run.add_argument("--episodes", type=_positive, default=None, metavar="M", help="episodes per run (default: 20)")
-    run.add_argument("--horizon", type=_positive, default=None, metavar="T",
-                     help="planning horizon of dpefe, caif, si and si-dpefe")  # fmt: skip
-    run.add_argument("--depth", type=_non_negative, default=None, metavar="K",
-                     help="si-dpefe: depth of the tree search before the DPEFE leaves (default 2)")  # fmt: skip
     run.add_argument("--batch-size", type=_positive, default=None, metavar="K", help="runs stepped together")
     run.add_argument(
         "--out", default="runs", type=_directory, metavar="DIR", help="where results.sqlite is kept (default: runs)"
@@ -190,6 +167,61 @@ def _add_run(commands) -> None:
     run.add_argument("--name", default=None, help="experiment name in the store (default: from the task)")
     _add_backend(run)
     run.set_defaults(handler=_run)
+
+
+def _add_task(command) -> None:
+    """The options that name an experiment or describe a task (``run`` and ``trace``), besides ``--agent``."""
+    from .envs.kinds import env_names
+    from .envs.maze import MAZE_NAMES
+
+    command.add_argument("experiment", nargs="?", default=None, metavar="EXPERIMENT", help="paper/NAME or FILE.toml")
+    command.add_argument("--env", default=None, metavar="ENV",
+                     help=f"{env_names()} (default {MAZE_NAMES[0]}; see 'dpefe list')")  # fmt: skip
+    command.add_argument("--env-option", action="append", default=None, metavar="KEY=VALUE", dest="env_option",
+                     help="an option of the task (e.g. --env-option map_name=8x8); repeatable")  # fmt: skip
+    command.add_argument("--model", default=None, choices=("true", "learned"),
+                     help="agents with a generative model get the task's true model or learn B (default: the "
+                     "task's: learned on the mazes, true where the task publishes one)")  # fmt: skip
+    command.add_argument("--stochastic", action="store_true", default=None, help="25%% / 25%% noise (a POMDP)")
+    command.add_argument("--noise", default=None, choices=("paper", "reference"),
+                     help="noise model of --stochastic: the paper's POMDP or the published code's")  # fmt: skip
+    command.add_argument("--goal-change", type=_positive, default=None, metavar="K",
+                     help="move the goal to a random cell every K episodes (the paper uses 10)")  # fmt: skip
+    command.add_argument("--preset", default=None, choices=("paper", "reference"),
+                     help="agent settings: this package's paper-faithful defaults or the published code's")  # fmt: skip
+    command.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="settings",
+                     help="set a field (episodes=10) or an agent option (dpefe.alpha=16); repeatable")  # fmt: skip
+    command.add_argument("--seeds", type=_positive, default=None, metavar="N", help="runs per agent (default: 5)")
+    command.add_argument("--seed-start", type=_non_negative, default=None, metavar="S", help="first seed (default: 0)")
+    command.add_argument("--episodes", type=_positive, default=None, metavar="M", help="episodes per run (default: 20)")
+    command.add_argument("--horizon", type=_positive, default=None, metavar="T",
+                     help="planning horizon of dpefe, caif, si and si-dpefe")  # fmt: skip
+    command.add_argument("--depth", type=_non_negative, default=None, metavar="K",
+                     help="si-dpefe: depth of the tree search before the DPEFE leaves (default 2)")  # fmt: skip
+
+
+def _add_trace(commands) -> None:
+    trace = commands.add_parser(
+        "trace",
+        help="follow one run of an agent step by step: beliefs, expected free energy and its terms, actions",
+        description="Run one seed of one agent of an experiment (a named one, a TOML file, or a task given as "
+        "for 'dpefe run') with the runner's seeds, through episode K, and write the decisions of episode K to "
+        "DIR/trace-AGENT-seedS-episodeK.npz: observation, state, action, reward, belief, preference, the action "
+        "distribution and each action's expected free energy with its risk, ambiguity, novelty and the rest of "
+        "the plan (dpefe.load_trace reads it). Its episode is the one 'dpefe run' stores for that seed.",
+    )
+    _add_task(trace)
+    trace.add_argument("--agent", required=True, metavar="AGENT",
+                       help="the agent (with a named experiment or TOML file: one of its agents' labels)")  # fmt: skip
+    trace.add_argument("--seed", type=_non_negative, default=None, metavar="S",
+                       help="the run's seed (default: the experiment's first)")  # fmt: skip
+    trace.add_argument("--episode", type=_positive, default=1, metavar="K", help="the episode recorded (default 1)")
+    trace.add_argument("--out", default="traces", type=_directory, metavar="DIR",
+                       help="where the trace is written (default: traces)")  # fmt: skip
+    trace.add_argument("--animate", action="store_true",
+                       help="also write an animation (GIF) of the episode and a strip of its frames (PNG)")  # fmt: skip
+    trace.add_argument("--force", action="store_true", help="replace files of an earlier trace")
+    trace.set_defaults(handler=_trace)
 
 
 def _add_reproduce(commands) -> None:
@@ -262,8 +294,8 @@ def _experiments_of(args: argparse.Namespace) -> list:
         field: value
         for field, value in (
             ("preset", args.preset), ("seeds", args.seeds), ("seed_start", args.seed_start),
-            ("episodes", args.episodes), ("horizon", args.horizon), ("batch_size", args.batch_size),
-            ("name", args.name),
+            ("episodes", args.episodes), ("horizon", args.horizon),
+            ("batch_size", getattr(args, "batch_size", None)), ("name", getattr(args, "name", None)),
         )
         if value is not None
     }  # fmt: skip
@@ -273,38 +305,6 @@ def _experiments_of(args: argparse.Namespace) -> list:
         raise ConfigError(flag.get(first, first), f"is fixed by {args.experiment}; use --set to change a field")
     settings = [*([f"si-dpefe.depth={args.depth}"] if args.depth is not None else []), *args.settings]
     return requested_experiments(args.experiment, task=task, fields=fields, settings=settings)
-
-
-class _Bar:
-    """A progress bar over episodes (with an estimate of the time left) that also shows agent-steps per second,
-    refreshed while an episode is under way."""
-
-    def __init__(self, quiet: bool) -> None:
-        from tqdm import tqdm
-
-        self.bar = tqdm(total=0, unit="ep", disable=quiet, file=sys.stderr, leave=False, dynamic_ncols=True)
-        self.steps, self.start, self.labels = 0, time.perf_counter(), []
-
-    def add(self, label: str, episodes: int) -> None:
-        """Count ``episodes`` more of the experiment ``label`` (the batches of several experiments run mixed, so
-        the bar then names how many)."""
-        self.labels.append(label)
-        self.bar.set_description(label if len(self.labels) == 1 else f"{len(self.labels)} experiments")
-        self.bar.total = (self.bar.total or 0) + episodes
-        self.bar.refresh()
-
-    def on_steps(self, n: int) -> None:
-        self.steps += n
-        rate = self.steps / max(time.perf_counter() - self.start, 1e-9)
-        self.bar.set_postfix_str(f"{self.steps:,} agent-steps, {rate:,.0f}/s")
-
-    def progress(self):
-        from .experiments.backends import Progress
-
-        return Progress(steps=self.on_steps, episodes=self.bar.update)
-
-    def close(self) -> None:
-        self.bar.close()
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -327,28 +327,68 @@ def _run(args: argparse.Namespace) -> int:
             f"agents {', '.join(experiment.agents)} ({experiment.preset} preset), {experiment.seeds} seeds x "
             f"{experiment.episodes} episodes -> {store.path}"
         )
-        bar = _Bar(args.quiet)
 
-        def planned(experiment, outcome, todo, bar=bar) -> None:
-            bar.add(experiment.label, todo * experiment.episodes)
+        def planned(experiment, outcome, todo) -> None:
             for label, already in outcome.already.items():
                 if already:
                     print(f"{label}: {already} of {experiment.seeds} runs already in the store")
 
-        try:
-            run_experiment(
-                experiment,
-                store,
-                backend=args.backend,
-                workers=args.workers,
-                address=args.address,
-                progress=bar.progress(),
-                on_plan=planned,
-            )
-        finally:
-            bar.close()
+        run_experiment(
+            experiment,
+            store,
+            backend=args.backend,
+            workers=args.workers,
+            address=args.address,
+            progress=not args.quiet,
+            on_plan=planned,
+        )
         _print_summary(summarise(store, experiment.label, seeds=experiment.seed_list()))
     print(f"done in {time.perf_counter() - start:.1f} s; results in {store.path}")
+    return 0
+
+
+def _trace(args: argparse.Namespace) -> int:
+    from .errors import ConfigError
+    from .experiments.trace import trace_unit
+
+    label = args.agent
+    if args.experiment is None:  # a task: the agent is the experiment's one agent
+        args.agent = _parse_agents(label)
+        if len(args.agent) != 1:
+            raise ConfigError("agent", f"a trace follows one agent; got {label!r}")
+    else:
+        args.agent = None
+    experiments = _experiments_of(args)
+    if len(experiments) != 1:
+        raise ConfigError("experiment", f"{args.experiment} holds {len(experiments)} experiments; a trace needs one")
+    experiment = experiments[0]
+    seed = experiment.seed_list()[0] if args.seed is None else args.seed
+    if args.episode > experiment.episodes:
+        raise ConfigError("episode", f"{args.episode} is past the experiment's {experiment.episodes} episodes")
+    out_dir = Path(args.out)
+    stem = f"trace-{label.replace(' ', '_')}-seed{seed}-episode{args.episode}"
+    targets = [out_dir / f"{stem}.npz"] + ([out_dir / f"{stem}.gif", out_dir / f"{stem}-strip.png"] if args.animate
+                                           else [])  # fmt: skip
+    for path in targets:
+        if path.exists() and not args.force:
+            raise ConfigError("out", f"{path} exists; give --force to replace it")
+    start = time.perf_counter()
+    traced = trace_unit(experiment, label, seed, episodes=args.episode, record=[args.episode])
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("out", f"cannot create {out_dir}: {exc.strerror or exc}") from None
+    written = [traced.save(targets[0], force=args.force)]
+    if args.animate:
+        from .experiments.animation import frame_strip, write_animation
+
+        task = experiment.task()
+        written += [write_animation(traced, task, targets[1]), frame_strip(traced, task, targets[2])]
+    (row,) = traced.episodes
+    print(f"{experiment.label} {label} seed {seed} episode {args.episode}: {row.steps} steps, score {row.score:g}, "
+          f"goal {'reached' if row.reached_goal else 'not reached'} ({time.perf_counter() - start:.1f} s)")  # fmt: skip
+    for path in written:
+        print(f"wrote {path}")
     return 0
 
 
@@ -359,26 +399,17 @@ def _reproduce(args: argparse.Namespace) -> int:
     out = Path(args.out or ("reproduction-quick" if args.quick else "reproduction"))
     beside = [_existing_store(d) for d in args.beside]
     check_backend(args.backend, args.workers, args.address)
-    bar = _Bar(args.quiet)
     start = time.perf_counter()
-
-    def on_experiment(experiment, outcome, todo) -> None:
-        bar.add(experiment.label, todo * experiment.episodes)
-
-    try:
-        report = reproduce(
-            out,
-            preset=args.preset,
-            quick=args.quick,
-            backend=args.backend,
-            workers=args.workers,
-            address=args.address,
-            progress=bar.progress(),
-            on_experiment=on_experiment,
-            beside=beside,
-        )
-    finally:
-        bar.close()
+    report = reproduce(
+        out,
+        preset=args.preset,
+        quick=args.quick,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        progress=not args.quiet,
+        beside=beside,
+    )
     _print_claims(report)
     print(f"done in {time.perf_counter() - start:.1f} s; report in {report}, figures in {out / 'figures'}")
     return 0

@@ -41,14 +41,16 @@ import numpy as np
 
 from .. import checks
 from ..checks import Choice
+from ..efe import PredictionNovelty
 from ..errors import ConfigError
 from ..kernels.records import Counters, DriftRule, GoalRule, GoalState
 from ..maths import log_stable, onehot, softmax
-from ..model import Dirichlet, GenerativeModel
+from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..planning.inputs import learns, novelty_scale
+from ..planning.terms import FirstStep, belief_terms
 from ..seeds import SeedLike
 from .engines import Engine, make_engine
-from .protocol import Agent, AgentConfig
+from .protocol import Agent, AgentConfig, Decision
 
 __all__ = ["ActiveInferenceAgent", "ActiveInferenceConfig", "Refresh", "Engine"]
 
@@ -296,6 +298,8 @@ class ActiveInferenceAgent(Agent):
     # ---------------------------------------------------------------- protocol
 
     def reset(self, observations: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """A new episode in ``rows``: each belief becomes the posterior of the first observation ``[k]`` under the
+        prior ``D`` (eq. 8; a learned ``D`` then counts that belief)."""
         rows = self.rows(rows)
         obs = self._indices("observations", observations, rows.size, self.num_obs)
         D = self.D[rows] if self.d is None else self.d[rows] / self.d[rows].sum(axis=1, keepdims=True)
@@ -309,6 +313,8 @@ class ActiveInferenceAgent(Agent):
         self._start_episode(rows, obs)
 
     def act(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """One action ``[k]`` per row, drawn from the planner's distribution (:meth:`explain` says what it weighs)
+        with one uniform of the row's own stream."""
         from ..kernels.streams import sample_rows  # numba is imported on first use
 
         rows = self.rows(rows)
@@ -318,7 +324,63 @@ class ActiveInferenceAgent(Agent):
         self._after_act(rows, actions)
         return actions
 
+    def explain(self, rows: np.ndarray | None = None) -> Decision:
+        """The next decision of ``rows`` (:class:`~dpefe._src.agents.protocol.Decision`): the action distribution
+        :meth:`act` draws from, each action's expected free energy and its first step's terms, on the runs'
+        models as they are now (dense copies, one run at a time: for looking at a decision, not for speed)."""
+        rows = self.rows(rows)
+        p = self._action_probabilities(rows)
+        efe, horizon = self._action_efe(rows)
+        terms = np.full((3, rows.size, self.num_actions), np.nan)
+        log_C = self.log_preferences(rows)
+        for i, n in enumerate(rows):
+            if horizon[i] > 0:
+                terms[:, i] = self._first_step(int(n), log_C[n])
+        risk, ambiguity, novelty = terms
+        future = efe - (risk + ambiguity - novelty)
+        return Decision(p, efe, risk, ambiguity, novelty, future, horizon)
+
+    def _action_efe(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(G [k, U], horizon [k])``: each action's expected free energy as the agent acts on it, and the
+        decisions its plan looks ahead (0 and NaN where a row acts without a plan); called after
+        :meth:`_action_probabilities`, whose plan it reads."""
+        raise NotImplementedError
+
+    def _first_step(self, n: int, log_C: np.ndarray) -> FirstStep:
+        """The first step's terms of run ``n``'s actions (the forward planners' form; DPEFE's differs)."""
+        return self._belief_first_step(n, log_C)
+
+    def _belief_first_step(self, n: int, log_C: np.ndarray) -> FirstStep:
+        """The first step's terms of run ``n``'s actions under its belief, on its model as the forward planners
+        read it (:meth:`run_models`; :func:`~dpefe._src.planning.terms.belief_terms`)."""
+        ((_, _, A, step, novelty),) = self.run_models(np.array([n]))
+        return belief_terms(A, step, log_C, self.qs[n], ambiguity=self._ambiguity, novelty=novelty)
+
+    def run_models(self, rows: np.ndarray):
+        """For each of ``rows`` (position ``i``, run ``n``), that run's model as the forward planners read it: yields
+        ``(i, n, A, step, novelty)`` with the dense mean ``A [O, S]`` (None for ``A = I``), the transitions as the
+        engine holds them (:meth:`~dpefe._src.agents.engines.SparseEngine.transition_step`: sparse for a sparse model,
+        made once for a known one) and the :class:`~dpefe._src.efe.PredictionNovelty` of the agent's ``novelty``
+        weight (None without; it reads the dense means)."""
+        identity = isinstance(self.prior.A, FullyObserved)
+        engine = self.engine
+        for i, n in enumerate(rows):
+            a_total, b_total = engine.dense_totals(int(n))
+            novelty = None
+            if self.config.novelty and (a_total is not None or b_total is not None):
+                A, B = engine.dense_model(int(n))
+                novelty = PredictionNovelty.of(self.config.novelty, A, a_total, B, b_total)
+            A = None if identity else engine.likelihood_mean(int(n))
+            yield i, n, A, engine.transition_step(int(n)), novelty
+
+    @property
+    def _ambiguity(self) -> bool:
+        return bool(getattr(self.config, "ambiguity", True))
+
     def observe(self, actions, observations, rewards, terminated, truncated, rows=None) -> None:
+        """Perceive the step's outcome in ``rows`` (arrays ``[k]``): the belief follows the action and the
+        observation (eq. 8), the counts of the learned parts grow (eq. 11, eq. 13; not for a timed-out step with
+        ``learn_timeout=False``), and the preference is learned (Algorithm 1, or Z-learning for AIF)."""
         from ..kernels.rules import learned_steps
 
         rows = self.rows(rows)
@@ -357,6 +419,7 @@ class ActiveInferenceAgent(Agent):
                 self._note_change(rows, change)
 
     def end_episode(self, rows: np.ndarray | None = None) -> None:
+        """The episode ended in ``rows``: with ``refresh="episode"`` the means follow the counts now."""
         rows = self.rows(rows)
         change = self.engine.end_episode(rows)
         if change is not None:

@@ -206,14 +206,19 @@ class AIFT1Agent(ActiveInferenceAgent):
         return AIFState(engine.belief, engine.perception, self.counters, self.desirability, log_E, rule, stream)
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
-        cfg = self.config
-        normalise = cfg.preference_map is PreferenceMap.NORMALISE  # log C = log c, taken in the kernel
-        efe = self.engine.one_step_efe(rows, self.c, cfg.ambiguity, cfg.novelty, log_of_c=normalise)
         from ..kernels.rules import action_precisions
 
+        efe, _ = self._action_efe(rows)
         alpha = np.empty(rows.size)
         action_precisions(self.t[rows], self.precision_rule, alpha)
         return self._softmax_actions(efe, alpha)
+
+    def _action_efe(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The one-step expected free energy at each row's belief."""
+        cfg = self.config
+        normalise = cfg.preference_map is PreferenceMap.NORMALISE  # log C = log c, taken in the kernel
+        efe = self.engine.one_step_efe(rows, self.c, cfg.ambiguity, cfg.novelty, log_of_c=normalise)
+        return efe, np.ones(rows.size, dtype=np.int64)
 
     def _learn_preferences(
         self, rows: np.ndarray, obs: np.ndarray, rewards: np.ndarray, terminated: np.ndarray

@@ -25,7 +25,7 @@ from .. import checks
 from ..checks import Choice
 from ..kernels.records import Q_LEARNING, RANDOM, QRule, Stream, TabularState
 from ..seeds import SeedLike
-from .protocol import Agent, AgentConfig
+from .protocol import Agent, AgentConfig, Decision
 
 __all__ = ["QLearningAgent", "QLearningConfig", "DynaQAgent", "DynaQConfig", "RandomAgent", "TieBreak"]
 
@@ -135,6 +135,7 @@ class QLearningAgent(Agent):
         return cls(num_obs, num_actions, seeds=seeds, config=cls.Config.reference(**options))
 
     def reset(self, observations: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """A new episode in ``rows`` starts at the observations ``[k]``."""
         rows = self.rows(rows)
         self.obs[rows] = self._indices("observations", observations, rows.size, self.num_obs)
 
@@ -152,6 +153,8 @@ class QLearningAgent(Agent):
         return TabularState(Q_LEARNING, self.Q, self.obs, self.rule, self.replay_model(), Stream(*self.random.arrays))
 
     def act(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """An epsilon-greedy action ``[k]`` per row at its observation (two uniforms of the row's stream: explore
+        or not, and the tie)."""
         from ..kernels.tabular import epsilon_greedy  # numba is imported on first use
 
         rows = self.rows(rows)
@@ -159,7 +162,22 @@ class QLearningAgent(Agent):
         epsilon_greedy(self.Q, self.obs, rows, self.random.draw(rows, size=2), self.rule, out)
         return out
 
+    def explain(self, rows: np.ndarray | None = None) -> Decision:
+        """The epsilon-greedy distribution at each row's observation and the values ``Q[o, u]`` it is greedy in:
+        ``epsilon / U`` on every action plus ``1 - epsilon`` on the greedy one (shared among ties with
+        ``tie_break="random"``, on the first of them otherwise)."""
+        rows = self.rows(rows)
+        q = self.Q[rows, self.obs[rows]]
+        best = q == q.max(axis=1, keepdims=True)
+        if self.config.tie_break is TieBreak.FIRST:
+            best = np.arange(self.num_actions) == np.argmax(q, axis=1)[:, None]
+        eps = self.config.epsilon
+        p = eps / self.num_actions + (1.0 - eps) * best / best.sum(axis=1, keepdims=True)
+        return Decision(p, values=q.copy())
+
     def observe(self, actions, observations, rewards, terminated, truncated, rows=None) -> None:
+        """The Q-learning update of each row's step (``Q[o, u] += step_size * (r + discount * max Q[o'] -
+        Q[o, u])``, no bootstrap past a terminal step unless ``terminal_bootstrap``), then Dyna-Q's replays."""
         rows = self.rows(rows)
         k = rows.size
         actions = self._indices("actions", actions, k, self.num_actions)
@@ -238,6 +256,7 @@ class RandomAgent(Agent):
         super().__init__(num_obs, num_actions, seeds=seeds)
 
     def reset(self, observations: np.ndarray, rows: np.ndarray | None = None) -> None:
+        """Nothing to reset; the observations ``[k]`` are checked."""
         rows = self.rows(rows)
         self._indices("observations", observations, rows.size, self.num_obs)
 
@@ -249,8 +268,14 @@ class RandomAgent(Agent):
         return TabularState(RANDOM, *no_q, rule, no_model(), Stream(*self.random.arrays))
 
     def act(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """A uniformly random action ``[k]`` per row (one uniform of the row's stream)."""
         u = self.random.draw(self.rows(rows))
         return np.minimum((u * self.num_actions).astype(np.intp), self.num_actions - 1)
 
+    def explain(self, rows: np.ndarray | None = None) -> Decision:
+        """Uniform over the actions."""
+        rows = self.rows(rows)
+        return Decision(np.full((rows.size, self.num_actions), 1.0 / self.num_actions))
+
     def observe(self, actions, observations, rewards, terminated, truncated, rows=None) -> None:
-        pass
+        """Nothing is learned."""

@@ -28,6 +28,7 @@ import numpy as np
 
 from .. import checks
 from ..checks import Choice
+from ..errors import ConfigError
 from ..kernels.records import (
     EPISODE,
     MODEL_CHANGE,
@@ -41,6 +42,8 @@ from ..kernels.records import (
 from ..maths import softmax
 from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..planning.dp import refuse_unaffordable_plans
+from ..planning.inputs import learns
+from ..planning.terms import FirstStep, column_terms, state_terms
 from ..seeds import RunSeeds, SeedLike
 from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig, Refresh
 
@@ -61,6 +64,9 @@ class BeyondHorizon(Choice):
     REPLAN = "replan"
     RANDOM = "random"
 
+
+#: The most bytes a dense copy of one run's ``B`` may take to explain a DPEFE plan (:meth:`DPEFEAgent.explain`).
+DENSE_TERMS_BYTES = 2**30
 
 #: The compiled rule's codes of the replan modes.
 _REPLAN_MODES = {Replan.RECEDING: RECEDING, Replan.MODEL_CHANGE: MODEL_CHANGE, Replan.EPISODE: EPISODE}
@@ -144,6 +150,7 @@ class DPEFEAgent(ActiveInferenceAgent):
         self._plan_version = np.full(N, -1, dtype=np.int64)  # model_version the table was computed on
         self._clock = np.zeros(N, dtype=np.int64)  # decisions taken since the followed plan started
         self._episode_start = np.ones(N, dtype=bool)
+        self._plan_terms: np.ndarray | None = None  # [N, 3, U, S] when keep_plan_terms
         #: Number of times each run's table was computed (for tests and benchmarks).
         self.plans_computed = np.zeros(N, dtype=np.int64)
 
@@ -239,6 +246,9 @@ class DPEFEAgent(ActiveInferenceAgent):
             planner.plan(stale, self.log_C[stale], self.horizon, cfg.gamma, cfg.ambiguity, G, novelty=cfg.novelty)
             self._plan_version[stale] = self.model_version[stale]
             self.plans_computed[stale] += 1
+            if self._plan_terms is not None:
+                for n in stale:
+                    self._plan_terms[n] = self._column_terms(int(n), self.log_C[n])
 
     def _start_episode(self, rows: np.ndarray, obs: np.ndarray) -> None:
         self._episode_start[rows] = True
@@ -254,6 +264,64 @@ class DPEFEAgent(ActiveInferenceAgent):
         p = self._softmax_actions(self._plan_values(rows, np.minimum(clock, T - 1)))
         p[clock >= T] = 1.0 / self.num_actions
         return p
+
+    def _action_efe(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The followed plan's values at each row's decision (NaN once a plan is spent and the agent acts at
+        random); its horizon is the decisions left in the plan."""
+        T, clock = self.horizon, self._clock[rows]
+        efe = self._plan_values(rows, np.minimum(clock, T - 1))
+        efe[clock >= T] = np.nan
+        return efe, np.maximum(T - clock, 0)
+
+    def _first_step(self, n: int, log_C: np.ndarray) -> FirstStep:
+        return self._plan_first_step(n, log_C)
+
+    def _plan_first_step(self, n: int, log_C: np.ndarray) -> FirstStep:
+        """DPEFE's first step (eq. 34): the immediate terms of the model the plan was made on, averaged under
+        the belief. Refused (``keep_plan_terms``) for a model that learns unless the plan's terms were kept."""
+        kept = None if self._plan_terms is None else self._plan_terms[n]
+        if kept is not None and not np.isnan(kept[0, 0, 0]):
+            return state_terms(FirstStep(*kept), self.qs[n])
+        if learns(self.prior) or self.learns_goal:
+            raise ConfigError(
+                "keep_plan_terms",
+                f"{type(self).__name__} follows a plan made on an earlier model; set keep_plan_terms = True before "
+                "it plans to explain its decisions (dpefe.trace does)",
+            )
+        return state_terms(self._column_terms(n, log_C), self.qs[n])
+
+    @property
+    def keep_plan_terms(self) -> bool:
+        """Whether each plan keeps its first step's terms, ``[3, U, S]`` a run (risk, ambiguity, novelty of every
+        column, on the model the plan is made on), so that :meth:`explain` splits a followed plan's values
+        exactly; set before the plans it should explain are made (default False: nothing kept). Keeping them
+        changes no decision."""
+        return self._plan_terms is not None
+
+    @keep_plan_terms.setter
+    def keep_plan_terms(self, keep: bool) -> None:
+        keep = checks.flag("keep_plan_terms", keep)
+        if keep and self._plan_terms is None:
+            self._plan_terms = np.full((self.num_runs, 3, self.num_actions, self.num_states), np.nan)
+        elif not keep:
+            self._plan_terms = None
+
+    def _column_terms(self, n: int, log_C: np.ndarray) -> FirstStep:
+        """Run ``n``'s column terms (:func:`~dpefe._src.planning.terms.column_terms`), on dense copies of its
+        model: refused (``keep_plan_terms``) beyond :data:`DENSE_TERMS_BYTES`."""
+        need = 8.0 * self.num_states**2 * self.num_actions
+        if need > DENSE_TERMS_BYTES:
+            raise ConfigError(
+                "keep_plan_terms",
+                f"explaining a DPEFE plan forms its model densely, {need / 2**30:.1f} GiB for {self.num_states} "
+                f"states; it is done up to {DENSE_TERMS_BYTES / 2**30:.0f} GiB",
+            )
+        A, B = self.engine.dense_model(n)
+        A = None if isinstance(self.prior.A, FullyObserved) else A
+        a_total, b_total = self.engine.dense_totals(n)
+        cfg = self.config
+        return column_terms(A, B, log_C, ambiguity=cfg.ambiguity, novelty=cfg.novelty, a_total=a_total,
+                            b_total=b_total)  # fmt: skip
 
     def _plan_values(self, rows: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """``[k, U]``: the expected free energy of each action at decision ``steps[i]`` of the plan of

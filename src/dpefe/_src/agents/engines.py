@@ -14,6 +14,8 @@ last refreshed from (the counts of the last episode with ``refresh="episode"``).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -241,6 +243,22 @@ class SparseEngine:
         return sum(tables.values()) + sum(a.nbytes for a in self.belief) + self.planner.nbytes
 
 
+class _MemoryOrder(NamedTuple):
+    """An array with its axes in the order they lie in memory (C-ordered), and that order (:meth:`restore` gives
+    the array back with its own strides, whatever the pickle protocol)."""
+
+    array: np.ndarray
+    axes: tuple[int, ...]
+
+    @classmethod
+    def of(cls, x: np.ndarray) -> _MemoryOrder:
+        axes = tuple(int(i) for i in np.argsort([-abs(s) for s in x.strides], kind="stable"))
+        return cls(x.transpose(axes), axes)
+
+    def restore(self) -> np.ndarray:
+        return self.array.transpose(np.argsort(self.axes))
+
+
 def _runs_first(B: np.ndarray) -> np.ndarray:
     return B[None] if B.ndim == 3 else B
 
@@ -274,9 +292,29 @@ class DenseEngine:
         self.b_total = None if self.b is None else _column_totals(self.b, -3)
         self._steps: dict[int, TransitionStep] = {}  # a known B's, by run (0: shared)
         self.qs = np.zeros((runs, S))
-        B_runs = self.B if self.B.ndim == 4 else np.broadcast_to(self.B, (runs, *self.B.shape))
-        A = None if isinstance(model.A, FullyObserved) else self.A
-        self.planner = _DensePlanner(A, B_runs, a_total=self.a_total, b_total=self.b_total)
+        self.fully_observed = isinstance(model.A, FullyObserved)
+        self.planner = self._planner()
+
+    def _planner(self) -> _DensePlanner:
+        """The DPEFE planner on the engine's own arrays (a known ``B`` seen by every run, not copied)."""
+        B_runs = self.B if self.B.ndim == 4 else np.broadcast_to(self.B, (self.qs.shape[0], *self.B.shape))
+        A = None if self.fully_observed else self.A
+        return _DensePlanner(A, B_runs, a_total=self.a_total, b_total=self.b_total)
+
+    def __getstate__(self) -> dict:
+        """The engine for pickle: without its planner, which holds nothing of its own (pickled, its view of a known
+        ``B`` would be written once per run), and each array not C-ordered in the order of its axes in memory
+        (pickle before protocol 5 writes every array C-ordered, and numpy's sums over an array laid out otherwise
+        round otherwise: a plan would move in its last bits)."""
+        return {
+            key: _MemoryOrder.of(value) if isinstance(value, np.ndarray) and not value.flags.c_contiguous else value
+            for key, value in self.__dict__.items()
+            if key != "planner"
+        }
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update({k: v.restore() if isinstance(v, _MemoryOrder) else v for k, v in state.items()})
+        self.planner = self._planner()
 
     @staticmethod
     def _counts(part: object, runs: int, shape: tuple[int, ...]) -> np.ndarray | None:

@@ -22,16 +22,21 @@ from collections.abc import Sequence
 import numpy as np
 
 from .. import checks
-from ..efe import PredictionNovelty
 from ..maths import log_stable, softmax
-from ..model import FullyObserved, GenerativeModel
-from ..planning.classical import check_enumeration_fits, enumerate_policies, first_action_marginal, policy_posterior
+from ..model import GenerativeModel
+from ..planning.classical import (
+    check_enumeration_fits,
+    enumerate_policies,
+    first_action_efe,
+    first_action_marginal,
+    policy_posterior,
+)
 from ..planning.sophisticated import SearchSettings, search
 from ..seeds import SeedLike
 from ..threads import small_products
 from .active_inference import ActiveInferenceAgent, ActiveInferenceConfig
 
-__all__ = ["CAIFAgent", "CAIFConfig", "SIAgent", "SIConfig", "SearchOptions", "run_models"]
+__all__ = ["CAIFAgent", "CAIFConfig", "SIAgent", "SIConfig", "SearchOptions"]
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -112,28 +117,11 @@ class SIConfig(SearchOptions, _ForwardConfig):
         self.settings()
 
 
-def run_models(agent: ActiveInferenceAgent, rows: np.ndarray):
-    """For each of ``rows`` (position ``i``, run ``n``), that run's model as the forward planners read it: yields
-    ``(i, n, A, step, novelty)`` with the dense mean ``A [O, S]`` (None for ``A = I``), the transitions as the
-    engine holds them (:meth:`~dpefe._src.agents.engines.SparseEngine.transition_step`: sparse for a sparse model,
-    made once for a known one) and the :class:`~dpefe._src.efe.PredictionNovelty` of the agent's ``novelty``
-    weight (None without; it reads the dense means)."""
-    identity = isinstance(agent.prior.A, FullyObserved)
-    engine = agent.engine
-    for i, n in enumerate(rows):
-        a_total, b_total = engine.dense_totals(int(n))
-        novelty = None
-        if agent.config.novelty and (a_total is not None or b_total is not None):
-            A, B = engine.dense_model(int(n))
-            novelty = PredictionNovelty.of(agent.config.novelty, A, a_total, B, b_total)
-        A = None if identity else engine.likelihood_mean(int(n))
-        yield i, n, A, engine.transition_step(int(n)), novelty
-
-
 class _ForwardPlanner(ActiveInferenceAgent):
     """Plans, for each run, from that run's belief with that run's model as its engine holds it
-    (:func:`run_models`): on the sparse engine (the automatic choice when the model allows it, as for DPEFE) each
-    prediction costs the entries the model holds, not ``S * S``."""
+    (:meth:`~dpefe._src.agents.active_inference.ActiveInferenceAgent.run_models`): on the sparse engine (the
+    automatic choice when the model allows it, as for DPEFE) each prediction costs the entries the model holds, not
+    ``S * S``."""
 
 
 class CAIFAgent(_ForwardPlanner):
@@ -160,19 +148,30 @@ class CAIFAgent(_ForwardPlanner):
         )
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
-        with small_products():
-            return self._policy_marginals(rows)
-
-    def _policy_marginals(self, rows: np.ndarray) -> np.ndarray:
         cfg = self.config
         p = np.empty((rows.size, self.num_actions))
-        for i, n, A, B, novelty in run_models(self, rows):
-            policies, G = enumerate_policies(
-                A, B, self.log_C[n], self.qs[n], cfg.horizon, ambiguity=cfg.ambiguity, novelty=novelty
-            )
+        for i, policies, G in self._policies(rows):
             marginal = first_action_marginal(policies, policy_posterior(G, gamma=cfg.gamma), self.num_actions)
             p[i] = softmax(self.log_E + cfg.alpha * log_stable(marginal))
         return p
+
+    def _action_efe(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each first action's expected free energy: the soft minimum of its policies'
+        (:func:`~dpefe._src.planning.classical.first_action_efe`)."""
+        efe = np.empty((rows.size, self.num_actions))
+        for i, policies, G in self._policies(rows):
+            efe[i] = first_action_efe(policies, G, self.num_actions, gamma=self.config.gamma)
+        return efe, np.full(rows.size, self.config.horizon)
+
+    def _policies(self, rows: np.ndarray):
+        """``(i, policies [P, T], G [P])`` of each of ``rows`` (position ``i``), enumerated from its belief."""
+        cfg = self.config
+        with small_products():
+            for i, n, A, B, novelty in self.run_models(rows):
+                policies, G = enumerate_policies(
+                    A, B, self.log_C[n], self.qs[n], cfg.horizon, ambiguity=cfg.ambiguity, novelty=novelty
+                )
+                yield i, policies, G
 
 
 class SIAgent(_ForwardPlanner):
@@ -196,9 +195,13 @@ class SIAgent(_ForwardPlanner):
         self._settings = self.config.settings()
 
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
+        return self._softmax_actions(self._action_efe(rows)[0])
+
+    def _action_efe(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The search's value of each root action."""
         efe = np.empty((rows.size, self.num_actions))
         T = self.config.horizon
         with small_products():
-            for i, n, A, B, novelty in run_models(self, rows):
+            for i, n, A, B, novelty in self.run_models(rows):
                 efe[i] = search(A, B, self.log_C[n], self.qs[n], T, self._settings, novelty=novelty).G_root
-        return self._softmax_actions(efe)
+        return efe, np.full(rows.size, T)

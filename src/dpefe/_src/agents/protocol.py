@@ -9,6 +9,9 @@ about with an index array (``None`` means every row):
    of the actions just chosen;
 4. :meth:`Agent.end_episode` ``(rows)``: the episode is over in ``rows`` (end-of-trial learning happens here).
 
+:meth:`Agent.explain` ``(rows) -> Decision`` says, before an :meth:`Agent.act`, what that act will weigh: the action
+distribution and, for the active-inference agents, each action's expected free energy and its terms.
+
 All arrays have one entry per row named. A run's randomness comes only from its own stream
 (:class:`dpefe._src.seeds.UniformStreams`), seeded from that run's seed, so a run behaves the same in any batch.
 
@@ -22,7 +25,8 @@ from __future__ import annotations
 import dataclasses
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar, TypeVar
+from pathlib import Path
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -30,7 +34,7 @@ from .. import checks
 from ..errors import ConfigError
 from ..seeds import SeedLike, UniformStreams, as_rows
 
-__all__ = ["Agent", "AgentConfig"]
+__all__ = ["Agent", "AgentConfig", "Decision"]
 
 Cfg = TypeVar("Cfg", bound="AgentConfig")
 
@@ -51,6 +55,32 @@ class AgentConfig:
             raise ConfigError(unknown[0], f"not an option of {owner}; its options are {', '.join(sorted(names))}")
         base = config if config is not None else cls()
         return dataclasses.replace(base, **options) if options else base
+
+
+class Decision(NamedTuple):
+    """What an agent weighs at one decision of ``k`` rows (:meth:`Agent.explain`); None where the agent has no such
+    quantity. The active-inference agents' expected free energy of each action splits into its first step's terms
+    and the rest of the plan (:mod:`dpefe._src.planning.terms`)::
+
+        efe = risk + ambiguity - novelty + future
+
+    Attributes:
+        probabilities: ``[k, U]`` the distribution the next action is drawn from.
+        efe: ``[k, U]`` each action's expected free energy as the agent acts on it (NaN in a row that acts
+            without a plan: a DPEFE plan spent with ``beyond_horizon="random"``).
+        risk, ambiguity, novelty, future: ``[k, U]`` its terms (``novelty`` weighted by the agent's ``eta``).
+        horizon: ``[k]`` decisions the plan looks ahead from this one, this one included (0: no plan).
+        values: ``[k, U]`` the action values of the tabular agents (``Q[o, u]`` at the current observation).
+    """
+
+    probabilities: np.ndarray
+    efe: np.ndarray | None = None
+    risk: np.ndarray | None = None
+    ambiguity: np.ndarray | None = None
+    novelty: np.ndarray | None = None
+    future: np.ndarray | None = None
+    horizon: np.ndarray | None = None
+    values: np.ndarray | None = None
 
 
 class Agent(ABC):
@@ -103,12 +133,28 @@ class Agent(ABC):
     ) -> None:
         """Take in the outcome of the ``actions`` just chosen in ``rows`` (all arrays ``[k]``)."""
 
+    def explain(self, rows: np.ndarray | None = None) -> Decision:
+        """What the next :meth:`act` of ``rows`` will weigh (:class:`Decision`), without drawing from the runs'
+        streams: the actions ``act`` then takes are those it would have taken without this call. An agent that
+        plans brings its plans up to date as ``act`` would. An agent that does not say (a user's own, by default)
+        raises ``NotImplementedError``."""
+        raise NotImplementedError(f"{type(self).__name__} does not explain its decisions")
+
     def end_episode(self, rows: np.ndarray | None = None) -> None:  # noqa: B027 - optional hook
         """The episode is over in ``rows``; agents that learn at the end of a trial do it here."""
 
     def tell_goal(self, goals: np.ndarray, rows: np.ndarray | None = None) -> None:
         """The goal of ``rows`` is now the outcome ``goals [k]`` (a told goal change; see :attr:`can_be_told`)."""
         raise ConfigError("goal_change", f"{type(self).__name__} has no preference to be told a goal")
+
+    def save(self, path: str | Path, *, force: bool = False) -> Path:
+        """Write the agent, with everything its runs hold (counts, preferences, beliefs, plans, step counters,
+        random streams), to ``path``; :func:`dpefe.load_agent` reads it back, and the loaded agent continues as
+        this one would. The file (``docs/agents.md``) is written whole or not at all; an existing ``path`` is
+        replaced only with ``force``. Returns the path."""
+        from .saving import save_agent
+
+        return save_agent(self, path, force=force)
 
     def _indices(self, name: str, values: np.ndarray, k: int, high: int) -> np.ndarray:
         """``values`` as ``k`` integers in ``0..high-1``, or ConfigError naming ``name``."""

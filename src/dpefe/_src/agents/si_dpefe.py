@@ -22,10 +22,11 @@ from .. import checks
 from ..errors import ConfigError
 from ..model import GenerativeModel
 from ..planning.sophisticated import search
+from ..planning.terms import FirstStep
 from ..seeds import SeedLike
 from ..threads import small_products
 from .dpefe import DPEFEAgent, DPEFEConfig
-from .forward import SearchOptions, run_models
+from .forward import SearchOptions
 
 __all__ = ["SIDPEFEAgent", "SIDPEFEConfig"]
 
@@ -74,13 +75,19 @@ class SIDPEFEAgent(DPEFEAgent):
         """Refused: the published code has no such agent."""
         raise ConfigError("preset", f"the published code has no {cls.name!r} agent; use --preset paper")
 
+    def _first_step(self, n: int, log_C: np.ndarray) -> FirstStep:
+        """The tree's first step, from the belief (DPEFE's, at ``depth=0``)."""
+        if self.config.depth == 0:
+            return self._plan_first_step(n, log_C)
+        return self._belief_first_step(n, log_C)
+
     def _plan_values(self, rows: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """``[k, U]``: at decision ``steps[i]`` of its plan, the tree search of depth ``K`` from each row's belief
         with the plan's decision ``steps[i] + K`` at the leaves (none when the search reaches the plan's end)."""
         T, depth = self.horizon, self.config.depth
         out = np.empty((rows.size, self.num_actions))
         with small_products():
-            for i, n, A, B, novelty in run_models(self, rows):
+            for i, n, A, B, novelty in self.run_models(rows):
                 k = int(steps[i])
                 K = min(depth, T - k)
                 tail = self._G[n, k + K] if k + K < T else None

@@ -19,6 +19,7 @@ from ..errors import ConfigError, InputError
 from .engine import GridCopies, TrueModel, check_seed
 from .grid import GridTask, paper_task
 from .maze import Maze
+from .picture import maze_picture
 from .rules import NUM_ACTIONS, Noise
 
 __all__ = ["GridWorldEnv"]
@@ -40,8 +41,9 @@ class GridWorldEnv(TrueModel, gymnasium.Env[int, int]):
     Args:
         maze, stochastic, noise, goal, goal_change_every, step_penalty, max_steps: as :func:`paper_task`.
         task: a ready :class:`GridTask` instead (then give none of the arguments above).
-        render_mode: ``None`` or ``"ansi"`` (a text picture: ``#`` wall, ``.`` free, ``G`` goal, ``A`` agent,
-            ``@`` agent on the goal).
+        render_mode: ``None``, ``"ansi"`` (a text picture: ``#`` wall, ``.`` free, ``G`` goal, ``A`` agent,
+            ``@`` agent on the goal) or ``"rgb_array"`` (``[H, W, 3]`` uint8: walls dark grey, free cells light,
+            the goal green, the agent a blue disc; :func:`~dpefe._src.envs.picture.maze_picture`).
 
     ``task.max_steps`` is not enforced here (the registered time limit is). ``info`` holds ``"goal"``,
     ``"state"`` (the true position, for analysis and tests, not for agents) and ``"episode"``. Stepping after
@@ -49,7 +51,7 @@ class GridWorldEnv(TrueModel, gymnasium.Env[int, int]):
     copy).
     """
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
@@ -82,7 +84,7 @@ class GridWorldEnv(TrueModel, gymnasium.Env[int, int]):
             if extra:
                 raise ConfigError("task", f"give either a task or paper_task arguments, not both (got {extra[0]})")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ConfigError("render_mode", f"expected None or 'ansi', got {render_mode!r}")
+            raise ConfigError("render_mode", f"expected None, 'ansi' or 'rgb_array', got {render_mode!r}")
         self._task = task
         self._copies = GridCopies(task, 1)
         self.render_mode = render_mode
@@ -111,18 +113,22 @@ class GridWorldEnv(TrueModel, gymnasium.Env[int, int]):
         rewards, _ = c.step(np.array([action], dtype=np.intp))
         return int(c.observation[0]), float(rewards[0]), bool(c.terminated[0]), False, self._info()
 
-    def render(self) -> str | None:  # type: ignore[override]
-        """The ``"ansi"`` text picture of the maze, goal and agent (``None`` without a render mode)."""
+    def render(self) -> str | np.ndarray | None:  # type: ignore[override]
+        """The picture of the maze, goal and agent in the render mode: ``"ansi"`` text, ``"rgb_array"``
+        ``[H, W, 3]`` uint8 (row 0 at the top); ``None`` without a render mode. Before the first reset: the maze and
+        the goal without the agent."""
         if self.render_mode is None:
-            gymnasium.logger.warn("render() was called without a render_mode; use render_mode='ansi'")
+            gymnasium.logger.warn("render() was called without a render_mode; use render_mode='ansi' or 'rgb_array'")
             return None
         maze = self._task.maze
-        grid = np.where(maze.walls, "#", ".").astype("<U1")
         c = self._copies
         goal = int(c.goal[0]) if c.started else self._task.goal
+        here = int(c.position[0]) if c.started else None
+        if self.render_mode == "rgb_array":
+            return maze_picture(maze, goal).image(here)
+        grid = np.where(maze.walls, "#", ".").astype("<U1")
         grid[maze.cell_of(goal)] = "G"
-        if c.started:
-            here = int(c.position[0])
+        if here is not None:
             grid[maze.cell_of(here)] = "@" if here == goal else "A"
         return "\n".join("".join(row) for row in grid) + "\n"
 

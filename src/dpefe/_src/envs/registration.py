@@ -43,12 +43,12 @@ def make_vector_env(
     return GridWorldVectorEnv(paper_task(maze, **task), num_envs)
 
 
-def make_tmaze(validity: float = 1.0, precision: float = 3.0):
+def make_tmaze(validity: float = 1.0, precision: float = 3.0, render_mode: str | None = None):
     """One copy of the T-maze (the entry point of ``dpefe/TMaze-v0``); the time limit is the registry's."""
     from .tabular import TabularEnv
     from .tmaze import tmaze_task
 
-    return TabularEnv(tmaze_task(validity, precision=precision))
+    return TabularEnv(tmaze_task(validity, precision=precision), render_mode=render_mode)
 
 
 def register_envs() -> tuple[str, ...]:

@@ -9,6 +9,9 @@ Each copy draws 2 uniforms per reset (start state, first observation) and 2 per 
 from its own stream, so its trajectory depends only on its seed, its actions and its resets.
 
 The same arrays in an ``.npz`` file make a task too (:meth:`TabularTask.from_file`, ``--env model:FILE.npz``).
+
+A task may carry a picture of its world (:class:`~dpefe._src.envs.picture.TaskPicture`, the T-maze's arms and
+cue); without one its states are drawn as a block of cells (:meth:`TabularTask.drawing`).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from ..model import Dirichlet, FullyObserved, GenerativeModel
 from ..seeds import UniformStreams, sample_categorical
 from ..tables import ColumnTable
 from .engine import check_seed, restart_streams
+from .picture import TaskPicture, states_picture
 from .task import TaskBeyondThePaper
 from .vector import CopiesVectorEnv
 
@@ -47,6 +51,7 @@ class TabularTask(TaskBeyondThePaper):
         goals: ``[S]`` bool, states whose entry is a success.
         max_steps: the time-out.
         name: the task's name in the store.
+        picture: how its world is drawn (None: its states as a block of cells); not part of the simulation.
     """
 
     model: GenerativeModel
@@ -55,6 +60,7 @@ class TabularTask(TaskBeyondThePaper):
     goals: np.ndarray
     max_steps: int
     name: str = "custom"
+    picture: TaskPicture | None = None
 
     @classmethod
     def create(
@@ -66,6 +72,7 @@ class TabularTask(TaskBeyondThePaper):
         rewards: object | None = None,
         max_steps: int = 100,
         name: str = "custom",
+        picture: TaskPicture | None = None,
     ) -> TabularTask:
         """A task simulating ``model`` (unbatched, with known ``A`` and ``B``).
 
@@ -74,6 +81,7 @@ class TabularTask(TaskBeyondThePaper):
             terminal: the states whose entry ends the episode (default: the goals).
             rewards: ``[S]`` reward of entering each state (default: 1 for a goal, 0 elsewhere).
             max_steps: the time-out.
+            picture: how the world is drawn (states in cells, names; None: its states as a block of cells).
         """
         if not isinstance(model, GenerativeModel):
             raise ConfigError("model", f"expected a GenerativeModel, got {type(model).__name__}")
@@ -94,9 +102,11 @@ class TabularTask(TaskBeyondThePaper):
             if reward.shape != (S,) or not np.all(np.isfinite(reward)):
                 raise ModelError("rewards", f"expected {S} finite rewards [S], got shape {reward.shape}")
         steps = checks.whole_number("max_steps", max_steps, low=1, high=10**9)
+        if picture is not None and (not isinstance(picture, TaskPicture) or len(picture.cells) != S):
+            raise ConfigError("picture", f"expected a TaskPicture placing the {S} states, got {picture!r}")
         for x in (goal_mask, terminal_mask, reward):
             x.setflags(write=False)
-        return cls(model, reward, terminal_mask, goal_mask, steps, str(name))
+        return cls(model, reward, terminal_mask, goal_mask, steps, str(name), picture)
 
     @classmethod
     def from_file(cls, path: str | Path, *, max_steps: int | None = None) -> TabularTask:
@@ -164,6 +174,11 @@ class TabularTask(TaskBeyondThePaper):
         m = self.model
         B = Dirichlet.flat((m.num_states, m.num_states, m.num_actions), epsilon)
         return GenerativeModel.create(m.A, B, D=m.D, E=m.E, log_C=m.log_C)
+
+    def drawing(self) -> TaskPicture:
+        """The picture of the world: the task's own, else its states as a block of cells in index order (goals
+        green, the other terminal states red)."""
+        return self.picture if self.picture is not None else states_picture(self.goals, self.terminal & ~self.goals)
 
     def make_vector_env(self, num_envs: int) -> TabularVectorEnv:
         """``num_envs`` copies of the task."""
@@ -275,14 +290,24 @@ class TabularVectorEnv(CopiesVectorEnv):
 
 class TabularEnv(gymnasium.Env[int, int]):
     """One copy of a :class:`TabularTask` as a ``gymnasium.Env``: the same draws as a vector copy with its seed.
-    It has no time limit of its own (a registered id adds one)."""
+    It has no time limit of its own (a registered id adds one).
 
-    metadata = {"render_modes": []}
+    Args:
+        task: the task.
+        render_mode: ``None`` or ``"rgb_array"``: :meth:`render` gives ``[H, W, 3]`` uint8, the task's picture
+            (:meth:`TabularTask.drawing`) with the agent as a blue disc in its state's cell.
+    """
 
-    def __init__(self, task: TabularTask) -> None:
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
+
+    def __init__(self, task: TabularTask, *, render_mode: str | None = None) -> None:
         if not isinstance(task, TabularTask):
             raise ConfigError("task", f"expected a TabularTask, got {type(task).__name__}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError("render_mode", f"expected None or 'rgb_array', got {render_mode!r}")
         self.task = task
+        self.render_mode = render_mode
+        self._picture = task.drawing() if render_mode is not None else None
         self._copies = TabularCopies(task, 1)
         self.observation_space = gymnasium.spaces.Discrete(task.num_observations)
         self.action_space = gymnasium.spaces.Discrete(task.num_actions)
@@ -304,6 +329,14 @@ class TabularEnv(gymnasium.Env[int, int]):
         c = self._copies
         rewards, _ = c.step(np.array([action], dtype=np.intp))
         return int(c.observation[0]), float(rewards[0]), bool(c.terminated[0]), False, self._info()
+
+    def render(self) -> np.ndarray | None:  # type: ignore[override]
+        """``[H, W, 3]`` uint8, the world with the agent in its true state's cell (before the first reset: the world
+        alone); ``None`` without a render mode."""
+        if self._picture is None:
+            gymnasium.logger.warn("render() was called without a render_mode; use render_mode='rgb_array'")
+            return None
+        return self._picture.image(int(self._copies.state[0]) if self._copies.streams is not None else None)
 
     def _info(self) -> dict[str, Any]:
         return {"state": int(self._copies.state[0]), "success": bool(self._copies.success[0])}

@@ -16,6 +16,10 @@ for the rest (default precision 3, as pymdp's T-maze demo). Entering the paying 
 reaching the goal; entering the other arm pays -1; both end the episode, and the time-out (default 4 steps)
 truncates an episode that never enters an arm.
 
+The picture (:func:`tmaze_picture`, ``render_mode="rgb_array"`` of ``dpefe/TMaze-v0``) is the T: the left arm,
+the centre and the right arm in a row, the cue below the centre; the arm that pays in the true context green, the
+other red, the cue yellow.
+
 DPEFE values each state by itself, so under a belief it weighs "go to the cue" and "stay at the centre" alike and
 guesses an arm; sophisticated inference (and ``si-dpefe``) sees that the cue resolves the context and visits it
 first.
@@ -28,13 +32,16 @@ import numpy as np
 from .. import checks
 from ..errors import ConfigError
 from ..model import GenerativeModel
+from .picture import CUE, FAILURE, FREE, GOAL, WALL, TaskPicture
 from .tabular import TabularTask
 
-__all__ = ["tmaze_model", "tmaze_task", "TMAZE_LOCATIONS", "TMAZE_OBSERVATIONS"]
+__all__ = ["tmaze_model", "tmaze_task", "tmaze_picture", "TMAZE_LOCATIONS", "TMAZE_OBSERVATIONS"]
 
 TMAZE_LOCATIONS = ("centre", "cue", "left", "right")
 TMAZE_OBSERVATIONS = ("centre", "cue-left", "cue-right", "left-won", "left-lost", "right-won", "right-lost")
 _CENTRE, _CUE, _LEFT, _RIGHT = range(4)
+#: Each location's cell in the picture: the arms and the centre in row 0, the cue under the centre.
+_CELLS = {_LEFT: (0, 0), _CENTRE: (0, 1), _RIGHT: (0, 2), _CUE: (1, 1)}
 
 
 def tmaze_model(validity: float = 1.0, *, precision: float = 3.0) -> GenerativeModel:
@@ -67,6 +74,29 @@ def tmaze_model(validity: float = 1.0, *, precision: float = 3.0) -> GenerativeM
     return GenerativeModel.create(A, B, D=D, log_C=log_C)
 
 
+def tmaze_picture() -> TaskPicture:
+    """The T-maze drawn as a ``2 x 3`` grid (see the module docstring): a scene per context, state
+    ``2 * location + context`` in its location's cell; states named ``"cue, left pays"`` etc."""
+    scenes = np.empty((2, 2, 3, 3), dtype=np.uint8)
+    scenes[:] = WALL
+    labels = np.full((2, 3), "", dtype=object)
+    for location, cell in _CELLS.items():
+        scenes[(slice(None), *cell)] = CUE if location == _CUE else FREE
+        labels[cell] = TMAZE_LOCATIONS[location]
+    scenes[0, 0, 0], scenes[0, 0, 2] = GOAL, FAILURE  # context 0: the left arm pays
+    scenes[1, 0, 0], scenes[1, 0, 2] = FAILURE, GOAL
+    states = [(location, context) for location in range(4) for context in (0, 1)]
+    return TaskPicture(
+        scenes,
+        scene=np.array([context for _, context in states]),
+        cells=np.array([_CELLS[location] for location, _ in states]),
+        labels=labels,
+        state_names=tuple(f"{TMAZE_LOCATIONS[loc]}, {('left', 'right')[ctx]} pays" for loc, ctx in states),
+        observation_names=TMAZE_OBSERVATIONS,
+        action_names=tuple(f"to {name}" for name in TMAZE_LOCATIONS),
+    )
+
+
 def tmaze_task(validity: float = 1.0, *, precision: float = 3.0, max_steps: int = 4) -> TabularTask:
     """The T-maze as a task: the paying arm (states 4 and 7) is the goal, reward 1; the other arm -1."""
     rewards = np.zeros(8)
@@ -79,4 +109,5 @@ def tmaze_task(validity: float = 1.0, *, precision: float = 3.0, max_steps: int 
         rewards=rewards,
         max_steps=max_steps,
         name="tmaze",
+        picture=tmaze_picture(),
     )

@@ -21,7 +21,7 @@ from ..errors import ConfigError, raise_pending_stop
 from ..seeds import RunSeeds
 from .results import EpisodeRow, RunResult
 
-__all__ = ["run_batch", "run_seeds", "RunResult"]
+__all__ = ["run_batch", "run_seeds", "RunResult", "Watch"]
 
 
 #: Seconds between two calls of ``on_steps``.
@@ -40,7 +40,9 @@ def run_batch(
     on_run: Callable[[RunResult], None] | None = None,
     on_episodes: Callable[[int], None] | None = None,
     on_steps: Callable[[int], None] | None = None,
+    on_rows: Callable[[list[tuple[int, EpisodeRow]]], None] | None = None,
     compiled: bool = True,
+    watch: Watch | None = None,
 ) -> list[RunResult]:
     """Run ``episodes`` episodes in each of the ``N`` runs of ``agent`` on the N copies of ``env``.
 
@@ -54,47 +56,72 @@ def run_batch(
         episodes: episodes per run.
         tell_goals: tell the agent each episode's goal (``info["goal"]``) before it starts (a told goal change).
         keep_preferences: put the agent's final ``C`` of each run in its result.
-        on_run, on_episodes, on_steps: called with each run's result as soon as it is finished, with the number
-            of episodes just finished, and about every :data:`HEARTBEAT` s with the agent-steps taken since.
+        on_run, on_episodes, on_steps, on_rows: called with each run's result as soon as it is finished, with the
+            number of episodes just finished, about every :data:`HEARTBEAT` s with the agent-steps taken since,
+            and with the rows of the episodes just finished as ``(seed, row)`` pairs.
         compiled: advance the runs in a compiled rollout where the agent and the environment have one
             (:mod:`dpefe._src.agents.rollouts`; the same rows, faster); False: always batch steps.
+        watch: told of every episode start, decision and step (:class:`Watch`, as :func:`dpefe.trace`; batch steps).
     Returns the results in the order of ``seeds``.
     """
     from .. import checks
 
-    compiled = checks.flag("compiled", compiled)
-    episodes = checks.whole_number("episodes", episodes, low=1)
-    N = len(seeds)
-    env, info = _start(env, agent, env_seeds, tell_goals)
+    compiled, episodes = checks.flag("compiled", compiled), checks.whole_number("episodes", episodes, low=1)
+    watch = watch or _UNWATCHED
+    env, info = _start(env, agent, env_seeds, tell_goals, watch)
     tally = _Tally(seeds, info, on_run, agent if keep_preferences else None)
-    active = np.arange(N)
-    actions = np.zeros(N, dtype=np.int64)
+    active, actions = np.arange(len(seeds)), np.zeros(len(seeds), dtype=np.int64)
     heartbeat = _Heartbeat(on_steps)
-    on_grid = compiled and type(env) is GridWorldVectorEnv  # not a subclass, which may change any step
+    on_grid = compiled and watch is _UNWATCHED and type(env) is GridWorldVectorEnv  # a subclass may change any step
     rollout = compiled_rollout(env, agent, tally=tally, heartbeat=heartbeat, actions=actions) if on_grid else None
     while active.size:
         if rollout is not None:
             ended, outcome = rollout.advance(active)
         else:
-            ended, outcome = _batch_step(env, agent, active, actions, tally, heartbeat)
-        if ended.size == 0:
-            continue
-        agent.end_episode(ended)
-        finished, again = tally.end(ended, outcome, episodes)
-        (on_episodes or int)(int(ended.size))
-        if again.size:
-            _restart(env, agent, tally, again, tell_goals)
-        if finished.size:
-            active = np.setdiff1d(active, finished, assume_unique=True)
+            ended, outcome = _batch_step(env, agent, active, actions, tally, heartbeat, watch)
+        if ended.size:
+            agent.end_episode(ended)
+            finished, again = tally.end(ended, outcome, episodes)
+            _report_ended(ended, seeds, tally, on_episodes, on_rows)
+            if again.size:
+                _restart(env, agent, tally, again, tell_goals, watch)
+            active = np.setdiff1d(active, finished, assume_unique=True) if finished.size else active
     heartbeat.flush()
     return tally.results()
 
 
-def _batch_step(env, agent: Agent, active: np.ndarray, actions: np.ndarray, tally: _Tally, heartbeat: _Heartbeat):
+def _report_ended(ended: np.ndarray, seeds: Sequence[int], tally: _Tally, on_episodes, on_rows) -> None:
+    """Hand the episodes that just ended in ``ended`` to ``on_episodes`` (their count) and ``on_rows``."""
+    if on_episodes is not None:
+        on_episodes(int(ended.size))
+    if on_rows is not None:
+        on_rows([(int(seeds[n]), tally.history[n][-1]) for n in ended])
+
+
+class Watch:
+    """What :func:`run_batch` tells a watcher (every method does nothing here; :func:`dpefe.trace` records)."""
+
+    def started(self, rows: np.ndarray, observations: np.ndarray, info: dict) -> None:
+        """New episodes began in ``rows`` (of the agent's runs) with these first observations ``[N]`` and info."""
+
+    def deciding(self, agent: Agent, rows: np.ndarray) -> None:
+        """``agent`` is about to act in ``rows``."""
+
+    def stepped(self, rows: np.ndarray, actions, observations, rewards, terminated, truncated, info: dict) -> None:
+        """The runs ``rows`` took ``actions [N]`` and the env answered (arrays ``[N]``, of every copy)."""
+
+
+_UNWATCHED = Watch()
+
+
+def _batch_step(env, agent: Agent, active: np.ndarray, actions: np.ndarray, tally: _Tally, heartbeat: _Heartbeat,
+                watch: Watch = _UNWATCHED):  # fmt: skip
     """One step of every run of ``active``: ``(runs whose episode ended, (success, terminated, truncated) [N])``."""
     heartbeat.add(active.size)
+    watch.deciding(agent, active)
     actions[active] = agent.act(active)
     obs, rewards, terminated, truncated, info = env.step(actions)
+    watch.stepped(active, actions, obs, rewards, terminated, truncated, info)
     if active.size == actions.size:  # no gathers: every run stepped
         agent.observe(actions, obs, rewards, terminated, truncated, active)
         tally.step(slice(None), rewards)
@@ -109,7 +136,7 @@ def _batch_step(env, agent: Agent, active: np.ndarray, actions: np.ndarray, tall
     return ended, (success, terminated, truncated)
 
 
-def _start(env, agent: Agent, env_seeds: Sequence[int], tell_goals: bool):
+def _start(env, agent: Agent, env_seeds: Sequence[int], tell_goals: bool, watch: Watch = _UNWATCHED):
     """The first episode of every copy and run: ``(env, info)``. A vector env that resets copies by itself is
     refused (the runner resets each copy when its run wants to); one that does not freeze ended copies is
     wrapped in :class:`FreezeEnded`."""
@@ -128,6 +155,7 @@ def _start(env, agent: Agent, env_seeds: Sequence[int], tell_goals: bool):
     if tell_goals:
         agent.tell_goal(np.asarray(info["goal"]))
     agent.reset(obs)
+    watch.started(np.arange(agent.num_runs), obs, info)
     return env, info
 
 
@@ -168,7 +196,7 @@ class FreezeEnded:
         self.env.close()
 
 
-def _restart(env, agent: Agent, tally: _Tally, rows: np.ndarray, tell_goals: bool) -> None:
+def _restart(env, agent: Agent, tally: _Tally, rows: np.ndarray, tell_goals: bool, watch: Watch = _UNWATCHED) -> None:
     """New episodes in the copies and runs ``rows`` (the goal told first, if goals are told)."""
     mask = np.zeros(agent.num_runs, dtype=bool)
     mask[rows] = True
@@ -177,6 +205,7 @@ def _restart(env, agent: Agent, tally: _Tally, rows: np.ndarray, tell_goals: boo
     if tell_goals:
         agent.tell_goal(np.asarray(info["goal"])[rows], rows)
     agent.reset(obs[rows], rows)
+    watch.started(rows, obs, info)
 
 
 class _Heartbeat:

@@ -38,6 +38,7 @@ __all__ = [
     "caif_efe",
     "policy_posterior",
     "first_action_marginal",
+    "first_action_efe",
     "enumeration_bytes",
     "check_enumeration_fits",
     "dense_model",
@@ -275,3 +276,30 @@ def first_action_marginal(policies: np.ndarray, q_pi: np.ndarray, num_actions: i
     if q_pi.shape != (policies.shape[0],):
         raise ModelError("q_pi", f"expected shape [{policies.shape[0]}] (one per policy), got {q_pi.shape}")
     return np.bincount(policies[:, 0], weights=q_pi, minlength=U)
+
+
+def first_action_efe(policies: np.ndarray, G: np.ndarray, num_actions: int, *, gamma: float = 1.0) -> np.ndarray:
+    """The expected free energy of each first action: the soft minimum of its policies'
+    ``G_u = -log(sum_{pi : pi_1 = u} exp(-gamma G(pi))) / gamma`` (their mean at ``gamma = 0``), so that
+    ``softmax(-gamma G_u)`` is the first-action marginal of ``Q(pi) = softmax(-gamma G(pi))``.
+
+    Args:
+        policies: ``[P, T]`` ints (from :func:`caif_efe`).
+        G: ``[P]`` the policies' expected free energies.
+        num_actions: ``U``.
+    Returns:
+        ``[U]``; ``inf`` for an action no policy starts with.
+    """
+    G_ = np.asarray(G, dtype=float)
+    gamma = checks.precision("gamma", gamma)
+    first = np.asarray(policies)[:, 0]
+    U = checks.whole_number("num_actions", num_actions, low=1)
+    if gamma == 0:
+        count = np.bincount(first, minlength=U)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(count > 0, np.bincount(first, weights=G_, minlength=U) / count, np.inf)
+    low = np.full(U, np.inf)
+    np.minimum.at(low, first, G_)  # each action's best policy: the sum below is >= 1 where it has one
+    weight = np.bincount(first, weights=np.exp(-gamma * (G_ - low[first])), minlength=U)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(weight > 0, low - np.log(weight) / gamma, np.inf)
