@@ -11,29 +11,16 @@ from dpefe._src.errors import ConfigError
 from dpefe._src.maths import softmax
 from dpefe._src.planning.one_step import one_step_efe
 
+from .conftest import step_loop
+
 TASK = paper_task("maze-11x11", stochastic=True)
 SEEDS = [4, 9]
 
 
-def _steps(agent, env, steps, before_act=None):
-    """``steps`` batch steps of every run (episodes restarted as the runner does); the actions taken."""
-    obs, _ = env.reset(seed=SEEDS)
-    agent.reset(obs)
-    taken = []
-    for _ in range(steps):
-        if before_act is not None:
-            before_act(agent)
-        a = agent.act()
-        taken.append(a.copy())
-        obs, r, term, trunc, _ = env.step(a)
-        agent.observe(a, obs, r, term, trunc)
-        ended = term | trunc
-        if ended.any():
-            rows = np.flatnonzero(ended)
-            agent.end_episode(rows)
-            o, _ = env.reset(options={"reset_mask": ended})
-            agent.reset(o[rows], rows)
-    return np.array(taken)
+def _steps(agent, steps, before_act=None):
+    """``steps`` steps of every run (:func:`step_loop`, episodes restarted as the runner does); the actions."""
+    transitions = step_loop(agent, TASK, steps=steps, before_act=before_act)["transitions"]
+    return np.array([[t[1] for t in row] for row in transitions])
 
 
 def _explaining(agent):
@@ -44,9 +31,9 @@ def _explaining(agent):
 
 @pytest.mark.parametrize("name", sorted(AGENTS))
 def test_explaining_every_decision_changes_none(name):
-    plain = _steps(build_agent(name, TASK, SEEDS), GridWorldVectorEnv(TASK, 2), 60)
+    plain = _steps(build_agent(name, TASK, SEEDS), 60)
     decisions = []
-    explained = _steps(_explaining(build_agent(name, TASK, SEEDS)), GridWorldVectorEnv(TASK, 2), 60,
+    explained = _steps(_explaining(build_agent(name, TASK, SEEDS)), 60,
                        before_act=lambda agent: decisions.append(agent.explain()))  # fmt: skip
     assert np.array_equal(plain, explained)
     for d in decisions:
@@ -58,7 +45,7 @@ def test_explaining_every_decision_changes_none(name):
 def test_the_terms_add_up_to_the_expected_free_energy_the_agent_acts_on(name):
     decisions = []
     agent = _explaining(build_agent(name, TASK, SEEDS, horizon=2) if name == "caif" else build_agent(name, TASK, SEEDS))
-    _steps(agent, GridWorldVectorEnv(TASK, 2), 40, before_act=lambda agent: decisions.append(agent.explain()))
+    _steps(agent, 40, before_act=lambda agent: decisions.append(agent.explain()))
     alpha = agent.config.alpha * (agent.config.gamma if name == "caif" else 1.0)
     for d in decisions:
         planned = d.horizon > 0
@@ -74,7 +61,7 @@ def test_the_terms_add_up_to_the_expected_free_energy_the_agent_acts_on(name):
 def test_at_a_horizon_of_one_decision_the_expected_free_energy_is_the_first_step(name):
     decisions = []
     agent = _explaining(build_agent(name, TASK, SEEDS, horizon=1))
-    _steps(agent, GridWorldVectorEnv(TASK, 2), 30, before_act=lambda agent: decisions.append(agent.explain()))
+    _steps(agent, 30, before_act=lambda agent: decisions.append(agent.explain()))
     for d in decisions[1:]:
         assert np.all(d.horizon == 1)
         assert np.allclose(d.future, 0.0, atol=1e-9)
@@ -82,7 +69,6 @@ def test_at_a_horizon_of_one_decision_the_expected_free_energy_is_the_first_step
 
 def test_aif_explains_the_one_step_efe_of_its_model():
     agent = build_agent("aif-t1", TASK, SEEDS)
-    env = GridWorldVectorEnv(TASK, 2)
     checked = []
 
     def check(agent):
@@ -93,13 +79,13 @@ def test_aif_explains_the_one_step_efe_of_its_model():
             assert np.allclose(d.efe[n], G, atol=1e-9) and np.allclose(d.future[n], 0.0, atol=1e-9)
         checked.append(d)
 
-    _steps(agent, env, 25, before_act=check)
+    _steps(agent, 25, before_act=check)
     assert len(checked) == 25
 
 
 def test_a_dpefe_plan_on_a_model_that_learns_is_explained_only_if_its_terms_were_kept():
     agent = build_agent("dpefe", TASK, SEEDS)
-    _steps(agent, GridWorldVectorEnv(TASK, 2), 3)
+    _steps(agent, 3)
     with pytest.raises(ConfigError, match="keep_plan_terms"):
         agent.explain()
     maze = paper_task("maze-11x11")
@@ -117,7 +103,7 @@ def test_a_spent_dpefe_plan_that_acts_at_random_has_no_expected_free_energy():
     agent = dpefe.DPEFEAgent.reference(TASK.num_states, 4, seeds=SEEDS, goal=TASK.goal, horizon=3)
     agent.keep_plan_terms = True
     decisions = []
-    _steps(agent, GridWorldVectorEnv(TASK, 2), 6, before_act=lambda agent: decisions.append(agent.explain()))
+    _steps(agent, 6, before_act=lambda agent: decisions.append(agent.explain()))
     late = decisions[4]
     assert np.all(late.horizon == 0) and np.all(np.isnan(late.efe))
     assert np.allclose(late.probabilities, 0.25)
