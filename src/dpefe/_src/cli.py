@@ -176,28 +176,29 @@ def _add_task(command) -> None:
 
     command.add_argument("experiment", nargs="?", default=None, metavar="EXPERIMENT", help="paper/NAME or FILE.toml")
     command.add_argument("--env", default=None, metavar="ENV",
-                     help=f"{env_names()} (default {MAZE_NAMES[0]}; see 'dpefe list')")  # fmt: skip
+                         help=f"{env_names()} (default {MAZE_NAMES[0]}; see 'dpefe list')")  # fmt: skip
     command.add_argument("--env-option", action="append", default=None, metavar="KEY=VALUE", dest="env_option",
-                     help="an option of the task (e.g. --env-option map_name=8x8); repeatable")  # fmt: skip
+                         help="an option of the task (e.g. --env-option map_name=8x8); repeatable")  # fmt: skip
     command.add_argument("--model", default=None, choices=("true", "learned"),
-                     help="agents with a generative model get the task's true model or learn B (default: the "
-                     "task's: learned on the mazes, true where the task publishes one)")  # fmt: skip
+                         help="agents with a generative model get the task's true model or learn B (default: the "
+                         "task's: learned on the mazes, true where the task publishes one)")  # fmt: skip
     command.add_argument("--stochastic", action="store_true", default=None, help="25%% / 25%% noise (a POMDP)")
     command.add_argument("--noise", default=None, choices=("paper", "reference"),
-                     help="noise model of --stochastic: the paper's POMDP or the published code's")  # fmt: skip
+                         help="noise model of --stochastic: the paper's POMDP or the published code's")  # fmt: skip
     command.add_argument("--goal-change", type=_positive, default=None, metavar="K",
-                     help="move the goal to a random cell every K episodes (the paper uses 10)")  # fmt: skip
+                         help="move the goal to a random cell every K episodes (the paper uses 10)")  # fmt: skip
     command.add_argument("--preset", default=None, choices=("paper", "reference"),
-                     help="agent settings: this package's paper-faithful defaults or the published code's")  # fmt: skip
+                         help="agent settings: this package's paper-faithful defaults or the published "
+                         "code's")  # fmt: skip
     command.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="settings",
-                     help="set a field (episodes=10) or an agent option (dpefe.alpha=16); repeatable")  # fmt: skip
+                         help="set a field (episodes=10) or an agent option (dpefe.alpha=16); repeatable")  # fmt: skip
     command.add_argument("--seeds", type=_positive, default=None, metavar="N", help="runs per agent (default: 5)")
     command.add_argument("--seed-start", type=_non_negative, default=None, metavar="S", help="first seed (default: 0)")
     command.add_argument("--episodes", type=_positive, default=None, metavar="M", help="episodes per run (default: 20)")
     command.add_argument("--horizon", type=_positive, default=None, metavar="T",
-                     help="planning horizon of dpefe, caif, si and si-dpefe")  # fmt: skip
+                         help="planning horizon of dpefe, caif, si and si-dpefe")  # fmt: skip
     command.add_argument("--depth", type=_non_negative, default=None, metavar="K",
-                     help="si-dpefe: depth of the tree search before the DPEFE leaves (default 2)")  # fmt: skip
+                         help="si-dpefe: depth of the tree search before the DPEFE leaves (default 2)")  # fmt: skip
 
 
 def _add_trace(commands) -> None:
