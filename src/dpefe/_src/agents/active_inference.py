@@ -326,8 +326,8 @@ class ActiveInferenceAgent(Agent):
 
     def explain(self, rows: np.ndarray | None = None) -> Decision:
         """The next decision of ``rows`` (:class:`~dpefe._src.agents.protocol.Decision`): the action distribution
-        :meth:`act` draws from, each action's expected free energy and its first step's terms, on the runs'
-        models as they are now (dense copies, one run at a time: for looking at a decision, not for speed)."""
+        :meth:`act` draws from, each action's expected free energy and its first step's terms, one run at a time
+        (for looking at a decision, not for speed: the plan's values are formed a second time)."""
         rows = self.rows(rows)
         p = self._action_probabilities(rows)
         efe, horizon = self._action_efe(rows)

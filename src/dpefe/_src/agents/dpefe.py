@@ -256,13 +256,14 @@ class DPEFEAgent(ActiveInferenceAgent):
     def _action_probabilities(self, rows: np.ndarray) -> np.ndarray:
         from ..kernels.rules import restart_plans
 
-        T = self.horizon
         replan = np.empty(rows.size, dtype=bool)
         restart_plans(rows, self.plans, self.model_version, self.replan_rule, replan)
         self.refresh_plans(rows[replan])
-        clock = self._clock[rows]
-        p = self._softmax_actions(self._plan_values(rows, np.minimum(clock, T - 1)))
-        p[clock >= T] = 1.0 / self.num_actions
+        efe, left = self._action_efe(rows)
+        spent = left == 0
+        efe[spent] = 0.0  # a spent plan under beyond_horizon="random": uniform, set below
+        p = self._softmax_actions(efe)
+        p[spent] = 1.0 / self.num_actions
         return p
 
     def _action_efe(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -38,7 +38,6 @@ def run_batch(
     tell_goals: bool = False,
     keep_preferences: bool = False,
     on_run: Callable[[RunResult], None] | None = None,
-    on_episodes: Callable[[int], None] | None = None,
     on_steps: Callable[[int], None] | None = None,
     on_rows: Callable[[list[tuple[int, EpisodeRow]]], None] | None = None,
     compiled: bool = True,
@@ -56,9 +55,9 @@ def run_batch(
         episodes: episodes per run.
         tell_goals: tell the agent each episode's goal (``info["goal"]``) before it starts (a told goal change).
         keep_preferences: put the agent's final ``C`` of each run in its result.
-        on_run, on_episodes, on_steps, on_rows: called with each run's result as soon as it is finished, with the
-            number of episodes just finished, about every :data:`HEARTBEAT` s with the agent-steps taken since,
-            and with the rows of the episodes just finished as ``(seed, row)`` pairs.
+        on_run, on_steps, on_rows: called with each run's result as soon as it is finished, about every
+            :data:`HEARTBEAT` s with the agent-steps taken since, and with the rows of the episodes just finished
+            as ``(seed, row)`` pairs.
         compiled: advance the runs in a compiled rollout where the agent and the environment have one
             (:mod:`dpefe._src.agents.rollouts`; the same rows, faster); False: always batch steps.
         watch: told of every episode start, decision and step (:class:`Watch`, as :func:`dpefe.trace`; batch steps).
@@ -82,20 +81,13 @@ def run_batch(
         if ended.size:
             agent.end_episode(ended)
             finished, again = tally.end(ended, outcome, episodes)
-            _report_ended(ended, seeds, tally, on_episodes, on_rows)
+            if on_rows is not None:
+                on_rows([(int(seeds[n]), tally.history[n][-1]) for n in ended])
             if again.size:
                 _restart(env, agent, tally, again, tell_goals, watch)
             active = np.setdiff1d(active, finished, assume_unique=True) if finished.size else active
     heartbeat.flush()
     return tally.results()
-
-
-def _report_ended(ended: np.ndarray, seeds: Sequence[int], tally: _Tally, on_episodes, on_rows) -> None:
-    """Hand the episodes that just ended in ``ended`` to ``on_episodes`` (their count) and ``on_rows``."""
-    if on_episodes is not None:
-        on_episodes(int(ended.size))
-    if on_rows is not None:
-        on_rows([(int(seeds[n]), tally.history[n][-1]) for n in ended])
 
 
 class Watch:

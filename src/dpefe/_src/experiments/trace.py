@@ -27,7 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..agents.engines import SparseEngine
-from ..agents.protocol import Agent
+from ..agents.protocol import Agent, Decision
 from ..errors import ConfigError
 from ..seeds import RunSeeds
 from .files import refuse_to_replace, replacing
@@ -42,7 +42,7 @@ TRACE_FORMAT = 1
 #: The per-decision arrays of a :class:`Trace` that any agent has, in order.
 _STEP_FIELDS = ("episode", "t", "observation", "state", "action", "reward", "terminated", "truncated")
 #: The :class:`~dpefe._src.agents.protocol.Decision` fields a trace keeps (when the agent gives them).
-_DECISION_FIELDS = ("probabilities", "efe", "risk", "ambiguity", "novelty", "future", "horizon", "values")
+_DECISION_FIELDS = Decision._fields
 
 
 @dataclass(frozen=True)
@@ -104,9 +104,7 @@ class Trace:
         from .. import checks
 
         force = checks.flag("force", force)
-        path = refuse_to_replace(path, field="out", force=force)
-        if path.exists() and not force:
-            raise ConfigError("out", f"{path} exists; it is not replaced without force")
+        path = refuse_to_replace(path, field="out", force=force, new_only=True)
         arrays: dict[str, np.ndarray] = {}
         for f in fields(self):
             value = getattr(self, f.name)
