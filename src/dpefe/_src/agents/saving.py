@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO
 
 from ..errors import ConfigError
-from ..experiments.files import replacing
+from ..experiments.files import refuse_to_replace, replacing
 from ..version import __version__, behaviour
 
 if TYPE_CHECKING:
@@ -56,9 +56,7 @@ def save_agent(agent: Agent, path: str | os.PathLike, *, force: bool = False) ->
         ConfigError: (field ``path``) the file exists and ``force`` is not given, or cannot be written; (field
             ``agent``) the agent holds something pickle cannot write.
     """
-    path = Path(path)
-    if not force and os.path.lexists(path):
-        raise ConfigError("path", f"{path} exists; give force=True to replace it")
+    path = refuse_to_replace(path, field="path", force=force, new_only=True)  # before the agent is pickled
     try:
         payload = pickle.dumps(agent, protocol=PICKLE_PROTOCOL)
     except (pickle.PicklingError, TypeError, AttributeError) as exc:

@@ -18,11 +18,13 @@ __all__ = ["replacing", "refuse_to_replace", "SQLITE_HEADER"]
 SQLITE_HEADER = b"SQLite format 3\x00"
 
 
-def refuse_to_replace(path: str | Path, *, field: str, force: bool = False, protect: str | Path | None = None) -> Path:
+def refuse_to_replace(
+    path: str | Path, *, field: str, force: bool = False, protect: str | Path | None = None, new_only: bool = False
+) -> Path:
     """``path`` as a target the package may replace, or one :class:`ConfigError` naming ``field``: an empty name,
     ``protect`` (the results store being read), a directory, a symlink, a device, a FIFO or a socket is never
-    replaced, and a SQLite database (a results store) only with ``force``. A regular file is replaced whole
-    (:func:`replacing`)."""
+    replaced, and a SQLite database (a results store), or with ``new_only`` any existing file, only with
+    ``force``. A regular file is replaced whole (:func:`replacing`)."""
     if str(path) == "":
         raise ConfigError(field, "expected a file name, got an empty one")
     path = Path(path)
@@ -39,6 +41,8 @@ def refuse_to_replace(path: str | Path, *, field: str, force: bool = False, prot
         raise ConfigError(field, f"{path} is {kind}; it is not replaced (give a regular file's name)")
     if stat.S_ISREG(mode) and not force and _is_sqlite(path):
         raise ConfigError(field, f"{path} is a SQLite database (a results store?); it is not replaced without force")
+    if new_only and not force:
+        raise ConfigError(field, f"{path} exists; give force=True to replace it")
     return path
 
 
